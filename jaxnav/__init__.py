@@ -1,0 +1,1 @@
+"""jaxnav: UAV navigation among irregular obstacles, and TAO-TD3, in JAX."""
