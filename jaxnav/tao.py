@@ -1,0 +1,65 @@
+"""Temporally-Augmented Observation (TAO), eq. (6) of the paper.
+
+The TAO is a FIFO window of the last ``H`` observations, oldest row first. At reset it holds
+``H`` copies of the initial observation ``o_0``; every new observation is appended as the last
+row and the oldest row is dropped, so after ``k`` pushes the window is
+
+    [o_max(0, k-H+1), ..., o_k]      (rows before the episode start are copies of o_0).
+
+Both functions are pure and shape-static, so they jit, vmap (over seeds or parallel
+environments) and scan. The replay buffer (``jaxnav.replay``) rebuilds exactly these windows
+from single stored observations.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def init_window(obs: jax.Array, history: int) -> jax.Array:
+    """Window at episode step 0: ``history`` copies of ``obs``.
+
+    Args:
+      obs: ``(obs_dim,)`` initial observation ``o_0``.
+      history: static window length ``H >= 1``.
+
+    Returns:
+      ``(H, obs_dim)`` window, same dtype as ``obs``.
+    """
+    if not isinstance(history, int) or history < 1:
+        raise ValueError(f"history must be an int >= 1, got {history!r}")
+    obs = jnp.asarray(obs)
+    return jnp.broadcast_to(obs[None, :], (history,) + obs.shape)
+
+
+def push_window(window: jax.Array, obs: jax.Array) -> jax.Array:
+    """FIFO push: drop the oldest (first) row, append ``obs`` as the newest (last) row.
+
+    Args:
+      window: ``(H, obs_dim)`` current window, oldest row first.
+      obs: ``(obs_dim,)`` new observation.
+
+    Returns:
+      ``(H, obs_dim)`` new window.
+    """
+    obs = jnp.asarray(obs, dtype=window.dtype)
+    return jnp.concatenate([window[1:], obs[None, :]], axis=0)
+
+
+def reset_window_where(done: jax.Array, window: jax.Array, obs: jax.Array) -> jax.Array:
+    """Auto-reset helper: ``init_window(obs)`` where ``done`` else ``push_window(window, obs)``.
+
+    Use it after an auto-resetting env step, where ``obs`` is already the first observation
+    of the next episode when ``done`` is true.
+
+    Args:
+      done: scalar bool.
+      window: ``(H, obs_dim)``.
+      obs: ``(obs_dim,)``.
+
+    Returns:
+      ``(H, obs_dim)``.
+    """
+    fresh = init_window(obs, window.shape[0]).astype(window.dtype)
+    return jnp.where(done, fresh, push_window(window, obs))
