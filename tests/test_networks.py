@@ -1,0 +1,116 @@
+"""Network shapes, the per-row reshape + LSTM, feed-forward memorylessness, tanh-Gaussian."""
+
+import math
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav import networks
+
+B, H, D = 5, 6, 23
+
+
+def _window(seed=0, b=B, h=H):
+    return jax.random.uniform(jax.random.PRNGKey(seed), (b, h, D))
+
+
+def _init(module, *args):
+    return module.init(jax.random.PRNGKey(1), *args)
+
+
+def test_shapes_paper_sizes():
+    w = _window()
+    bb = networks.Backbone(recurrent=True)
+    p = _init(bb, w)
+    h = bb.apply(p, w)
+    assert h.shape == (B, 64)
+    kernels = jax.tree_util.tree_map(jnp.shape, p["params"]["feature_mlp"])
+    assert kernels["Dense_0"]["kernel"] == (D, 128) and kernels["Dense_1"]["kernel"] == (128, 64)
+    ff = networks.Backbone(recurrent=False)
+    assert ff.apply(_init(ff, w), w).shape == (B, 64)
+    actor = networks.DeterministicActor()
+    pa = _init(actor, h)
+    a = actor.apply(pa, h * 100.0)
+    assert a.shape == (B, 2) and float(jnp.max(jnp.abs(a))) <= 1.0
+    assert jax.tree_util.tree_map(jnp.shape, pa)["params"]["MLP_0"]["Dense_1"]["kernel"] == (400, 300)
+    q = networks.TwinQ()
+    q1, q2 = q.apply(_init(q, h, a), h, a)
+    assert q1.shape == (B,) and q2.shape == (B,)
+    assert not np.allclose(q1, q2)  # two independent heads
+
+
+def test_recurrent_backbone_equals_manual_rowwise_mlp_and_lstm_loop():
+    """Feature MLP per row (any reshape mixing rows/batch breaks this), LSTM over the rows
+    oldest first, final hidden state out."""
+    w = _window(3)
+    bb = networks.Backbone(recurrent=True, feature_sizes=(7, 5), lstm_size=4)
+    p = _init(bb, w)
+    out = bb.apply(p, w)
+    mlp = networks.MLP((7, 5))
+    cell = nn.OptimizedLSTMCell(4)
+    for b in range(B):
+        carry = (jnp.zeros((4,)), jnp.zeros((4,)))
+        for t in range(H):
+            f = mlp.apply({"params": p["params"]["feature_mlp"]}, w[b, t])
+            carry, y = cell.apply({"params": p["params"]["lstm"]}, carry, f)
+        np.testing.assert_allclose(out[b], y, rtol=1e-5, atol=1e-6)
+
+
+def test_feedforward_sees_only_last_row_and_recurrent_sees_history():
+    w = _window(4)
+    w2 = w.at[:, :-1].set(jax.random.uniform(jax.random.PRNGKey(9), (B, H - 1, D)))
+    ff = networks.Backbone(recurrent=False)
+    pf = _init(ff, w)
+    np.testing.assert_array_equal(ff.apply(pf, w), ff.apply(pf, w2))
+    np.testing.assert_array_equal(ff.apply(pf, w), ff.apply(pf, w[:, -1:]))  # H = 1 windows
+    rec = networks.Backbone(recurrent=True)
+    pr = _init(rec, w)
+    assert float(jnp.max(jnp.abs(rec.apply(pr, w) - rec.apply(pr, w2)))) > 1e-4
+
+
+def test_mlp_uses_leaky_relu_hidden_and_linear_output():
+    mlp = networks.MLP((3,), out_dim=2)
+    x = jax.random.normal(jax.random.PRNGKey(0), (10, 4))
+    p = _init(mlp, x)["params"]
+    pre = x @ p["Dense_0"]["kernel"] + p["Dense_0"]["bias"]
+    assert np.any(pre < 0)
+    hid = jnp.where(pre > 0, pre, 0.01 * pre)
+    ref = hid @ p["Dense_1"]["kernel"] + p["Dense_1"]["bias"]
+    np.testing.assert_allclose(mlp.apply({"params": p}, x), ref, rtol=1e-5, atol=1e-6)
+
+
+def test_gaussian_actor_log_std_clip():
+    actor = networks.GaussianActor(hidden=(8,))
+    h = jax.random.normal(jax.random.PRNGKey(0), (64, 16)) * 1e4
+    mean, log_std = actor.apply(_init(actor, h), h)
+    assert mean.shape == (64, 2) and log_std.shape == (64, 2)
+    assert float(log_std.min()) >= math.log(1e-3) - 1e-6 and float(log_std.max()) <= 2.0
+    assert float(log_std.min()) < -6.0 and float(log_std.max()) > 1.9  # clip is active
+
+
+@pytest.mark.parametrize("mean,log_std", [(0.0, 0.0), (1.5, -0.5), (-0.7, 0.3)])
+def test_tanh_gaussian_density_integrates_to_one(mean, log_std):
+    """p(a) = N(atanh a) / (1 - a^2): without the tanh correction the integral is not 1."""
+    a = jnp.linspace(-1.0, 1.0, 400_001)[1:-1].astype(jnp.float64 if jax.config.x64_enabled else jnp.float32)
+    u = jnp.arctanh(a)[:, None]
+    logp = networks.tanh_gaussian_log_prob(u, jnp.full_like(u, mean), jnp.full_like(u, log_std))
+    total = float(jnp.sum(jnp.exp(logp)) * (a[1] - a[0]))
+    assert abs(total - 1.0) < 2e-3, total
+
+
+def test_sample_tanh_gaussian_log_prob_consistent():
+    key = jax.random.PRNGKey(0)
+    mean = jnp.array([[0.3, -1.0]])
+    log_std = jnp.array([[-0.2, 0.5]])
+    a, logp = networks.sample_tanh_gaussian(key, mean, log_std)
+    assert a.shape == (1, 2) and logp.shape == (1,)
+    u = jnp.arctanh(a)
+    naive = jnp.sum(
+        -0.5 * ((u - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi)
+        - jnp.log(1 - jnp.tanh(u) ** 2),
+        axis=-1,
+    )
+    np.testing.assert_allclose(logp, naive, rtol=1e-4, atol=1e-4)
