@@ -1,0 +1,384 @@
+"""A UAV flying to a goal among random irregular obstacles, sensed by a 180-beam rangefinder.
+
+The environment of the TAO-TD3 paper (SPEC §2-4), written to gymnax's conventions so that any
+gymnax-based trainer can use it unchanged:
+
+    env, params = jaxnav.make("training")
+    obs, state = env.reset(key, params)
+    obs, state, reward, done, info = env.step(key, state, action, params)
+
+`step` auto-resets: when `done`, the returned `obs`/`state` already belong to a fresh episode and
+`info["obs"]` holds the last observation of the old one. Everything is a pure function of pytrees;
+`jax.vmap` over keys, states and even `EnvParams` (the five scenarios differ only in values) works.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxnav import geometry
+from jaxnav.spaces import Box
+
+
+@struct.dataclass
+class EnvState:
+    """Everything that changes during an episode. M = max obstacles, V = max vertices."""
+
+    pos: jax.Array  # (2,) UAV position, m
+    yaw: jax.Array  # () heading θ in (-π, π]
+    goal: jax.Array  # (2,) goal position p*
+    centres: jax.Array  # (M, 2) obstacle centres
+    shapes: jax.Array  # (M, V, 2) obstacle vertices relative to their centre, ccw
+    num_vertices: jax.Array  # (M,) int32, vertices in use per obstacle
+    active: jax.Array  # (M,) bool, obstacle exists in this map
+    dynamic: jax.Array  # (M,) bool, obstacle moves by a random walk
+    velocity: jax.Array  # (M, 2) obstacle velocity, m/s (zero for static ones)
+    time: jax.Array  # () int32, steps taken in this episode
+
+
+@struct.dataclass
+class EnvParams:
+    """Everything that defines a scenario; values only, so a stack of params vmaps.
+
+    Defaults are the paper's `training` scenario (Tables I and II); (ours) marks SPEC decisions.
+    """
+
+    # World and kinematics (eq. 1, Table II)
+    map_size: float = 10.0  # L, m
+    dt: float = 0.3  # ΔT, s
+    max_speed: float = 0.5  # v̄, m/s
+    max_yaw_rate: float = 1.0  # ω̄, rad/s
+    max_steps: int = 300  # episode limit (truncation)
+    uav_radius: float = 0.2  # (ours) collision radius, m
+    goal_radius: float = 0.5  # (ours) goal reached within, m
+    spawn_margin: float = 1.0  # (ours) start and goal uniform in [margin, L - margin]^2
+    min_start_goal_dist: float = 3.0  # (ours) m
+    # Obstacles (Table I, SPEC §2)
+    num_static: int = 8  # static obstacles
+    num_dynamic: int = 0  # dynamic obstacles
+    density: float = 0.25  # ρ: expected fraction of the map covered, areas ~ ρL²/Z
+    area_std: float = 0.3  # (ours) std of an obstacle's area, as a fraction of the mean
+    area_min: float = 0.3  # (ours) areas clipped to [area_min, area_max] x mean
+    area_max: float = 2.0
+    clearance: float = 1.0  # (ours) obstacles keep this far from start and goal, m
+    min_vertices: int = 5  # (ours) vertices per obstacle, uniform in [min, max]
+    max_vertices: int = 10  # (ours) at most NavEnv.max_vertices
+    irregularity: float = 0.6  # (ours) angular gaps in [1 - irr, 1 + irr] before normalising
+    spikiness: float = 0.45  # (ours) std of the vertex radii, relative
+    dynamic_speed: float = 0.2  # velocities stay in [-s, s]^2, m/s
+    dynamic_noise: float = 0.05  # (ours) random-walk std per step, m/s
+    # Sensor (eq. 3-4, Table II)
+    fov_half_angle: float = math.pi / 2  # φ
+    max_range: float = 7.0  # s̄, m
+    sensor_noise: float = 0.08  # σ^s, std of the noise on a beam that hits; 0 turns it off
+    # Reward (eq. 5)
+    terminal_reward: float = 100.0  # R
+    alpha: float = 1.0  # velocity weight
+    beta: float = 0.5  # angular-rate penalty
+    lam: float = 0.5  # λ, proximity weight
+    proximity_threshold: float = 1.0  # Γ(c) = max(threshold - c, 0), m
+
+
+class NavEnv:
+    """The navigation environment; holds only static sizes (they fix array shapes)."""
+
+    def __init__(
+        self,
+        num_beams: int = 180,
+        beam_groups: int = 20,
+        max_obstacles: int = 12,
+        max_vertices: int = 10,
+        placement_tries: int = 16,
+    ):
+        for name, value, low in [
+            ("num_beams", num_beams, 2),
+            ("beam_groups", beam_groups, 1),
+            ("max_obstacles", max_obstacles, 1),
+            ("max_vertices", max_vertices, 3),
+            ("placement_tries", placement_tries, 1),
+        ]:
+            if not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if num_beams % beam_groups:
+            raise ValueError(
+                f"num_beams ({num_beams}) must be a multiple of beam_groups ({beam_groups})"
+            )
+        self.num_beams = num_beams
+        self.beam_groups = beam_groups
+        self.max_obstacles = max_obstacles
+        self.max_vertices = max_vertices
+        self.placement_tries = placement_tries
+
+    # ----------------------------------------------------------------- gymnax interface
+    @property
+    def name(self) -> str:
+        return "jaxnav-NavEnv"
+
+    @property
+    def default_params(self) -> EnvParams:
+        return EnvParams()
+
+    @property
+    def num_actions(self) -> int:
+        return 2
+
+    @property
+    def obs_dim(self) -> int:
+        return 3 + self.beam_groups
+
+    def action_space(self, params: EnvParams | None = None) -> Box:
+        """[-1, 1]²: v = (a₀ + 1)/2 · v̄ and ω = a₁ · ω̄. Actions outside are clipped."""
+        return Box(-1.0, 1.0, (2,))
+
+    def observation_space(self, params: EnvParams | None = None) -> Box:
+        """[d/L, (cos ψ + 1)/2, (sin ψ + 1)/2, l¹/s̄, ..., l^B/s̄], all in [0, 1]."""
+        return Box(0.0, 1.0, (self.obs_dim,))
+
+    def reset(self, key: jax.Array, params: EnvParams | None = None) -> tuple[jax.Array, EnvState]:
+        """key -> obs (obs_dim,), state."""
+        params = self.default_params if params is None else params
+        return self.reset_env(key, params)
+
+    def step(
+        self,
+        key: jax.Array,
+        state: EnvState,
+        action: jax.Array,
+        params: EnvParams | None = None,
+    ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, dict[str, Any]]:
+        """One step with auto-reset. action (2,) -> obs (obs_dim,), state, reward (), done (), info."""
+        params = self.default_params if params is None else params
+        key_step, key_reset = jax.random.split(key)
+        obs_st, state_st, reward, done, info = self.step_env(key_step, state, action, params)
+        obs_re, state_re = self.reset_env(key_reset, params)
+        state = jax.tree.map(lambda re, st: jax.lax.select(done, re, st), state_re, state_st)
+        obs = jax.lax.select(done, obs_re, obs_st)
+        info["obs"] = obs_st
+        return obs, state, reward, done, info
+
+    # ----------------------------------------------------------------- dynamics
+    def step_env(self, key, state: EnvState, action, params: EnvParams):
+        """Step without reset; same signature as gymnax's `step_env`."""
+        action = jnp.asarray(action)
+        if action.shape != (2,):
+            raise ValueError(f"action must have shape (2,) (v, ω in [-1, 1]), got {action.shape}")
+        a = jnp.clip(action.astype(jnp.float32), -1.0, 1.0)
+        v = 0.5 * (a[0] + 1.0) * params.max_speed
+        w = a[1] * params.max_yaw_rate
+        heading = jnp.stack([jnp.cos(state.yaw), jnp.sin(state.yaw)])
+        pos = state.pos + params.dt * v * heading
+        yaw = _wrap_angle(state.yaw + params.dt * w)
+
+        key_walk, key_noise = jax.random.split(key)
+        centres, velocity = self._move_obstacles(key_walk, state, params)
+        new = state.replace(pos=pos, yaw=yaw, centres=centres, velocity=velocity, time=state.time + 1)
+
+        collision = self._collides(state.pos, new, params)
+        goal = ~collision & (jnp.linalg.norm(pos - state.goal) <= params.goal_radius)
+        obs, nearest = self._observe(key_noise, new, params)
+        shaping = (
+            params.alpha * v
+            - params.beta * jnp.abs(w)
+            - params.lam * jnp.maximum(params.proximity_threshold - nearest, 0.0)
+        )
+        reward = jnp.where(goal, params.terminal_reward, jnp.where(collision, -params.terminal_reward, shaping))
+        terminated = goal | collision
+        truncated = ~terminated & (new.time >= params.max_steps)
+        done = terminated | truncated
+        info = {
+            "terminated": terminated,
+            "truncated": truncated,
+            "goal": goal,
+            "collision": collision,
+            "discount": 1.0 - terminated.astype(jnp.float32),
+        }
+        return obs, new, reward.astype(jnp.float32), done, info
+
+    def _move_obstacles(self, key, state: EnvState, params: EnvParams):
+        """Random walk of the dynamic obstacles, velocity kept in the box, reflected at the map edge."""
+        noise = params.dynamic_noise * jax.random.normal(key, state.velocity.shape)
+        vel = jnp.clip(state.velocity + noise, -params.dynamic_speed, params.dynamic_speed)
+        nxt = state.centres + params.dt * vel
+        leaving = (nxt < 0.0) | (nxt > params.map_size)
+        vel = jnp.where(leaving, -vel, vel)
+        vel = jnp.where(state.dynamic[:, None], vel, 0.0)
+        return state.centres + params.dt * vel, vel
+
+    def _collides(self, prev_pos, state: EnvState, params: EnvParams) -> jax.Array:
+        """Disk out of the map, disk touching an obstacle, inside one, or the step's segment
+        crossing an edge (a fast step must not tunnel through a thin spike)."""
+        p, r = state.pos, params.uav_radius
+        out = jnp.any(p - r < 0.0) | jnp.any(p + r > params.map_size)
+        verts = state.centres[:, None, :] + state.shapes
+        dist, inside = jax.vmap(geometry.polygon_clearance, in_axes=(None, 0))(p[None], verts)
+        touch = jnp.any(state.active & ((dist[:, 0] <= r) | inside[:, 0]))
+        segs, mask = self.obstacle_segments(state, params, walls=False)
+        swept = jnp.any(mask & geometry.segments_cross(prev_pos, p, segs))
+        return out | touch | swept
+
+    # ----------------------------------------------------------------- sensing
+    def beam_angles(self, state: EnvState, params: EnvParams) -> jax.Array:
+        """(N,) absolute beam angles, uniform over [θ - φ, θ + φ], both ends included."""
+        frac = jnp.linspace(-1.0, 1.0, self.num_beams)
+        return state.yaw + params.fov_half_angle * frac
+
+    def obstacle_segments(self, state: EnvState, params: EnvParams, walls: bool = True):
+        """Every edge the sensor sees -> segments (E, 2, 2), mask (E,), E = M·V (+ 4 walls)."""
+        verts = state.centres[:, None, :] + state.shapes
+        segs, mask = jax.vmap(geometry.polygon_edges)(verts, state.num_vertices)
+        segs = segs.reshape(-1, 2, 2)
+        mask = (mask & state.active[:, None]).reshape(-1)
+        if walls:
+            L = params.map_size
+            corners = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L
+            wall_segs = jnp.stack([corners, jnp.roll(corners, -1, axis=0)], axis=1)
+            segs = jnp.concatenate([segs, wall_segs], axis=0)
+            mask = jnp.concatenate([mask, jnp.ones(4, bool)])
+        return segs, mask
+
+    def scan(self, key, state: EnvState, params: EnvParams) -> jax.Array:
+        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,)."""
+        segs, mask = self.obstacle_segments(state, params)
+        # Cast in the UAV's frame: the beams' relative angles do not depend on the state, so their
+        # sines and cosines are computed once per batch instead of 2N times per environment.
+        c, s = jnp.cos(state.yaw), jnp.sin(state.yaw)
+        rel = segs - state.pos
+        local = jnp.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], axis=-1)
+        rel_angles = params.fov_half_angle * jnp.linspace(-1.0, 1.0, self.num_beams)
+        dist = geometry.cast_rays(jnp.zeros(2), rel_angles, local, mask, params.max_range)
+        hit = dist < params.max_range
+        noise = params.sensor_noise * jax.random.normal(key, dist.shape)
+        return jnp.clip(dist + jnp.where(hit, noise, 0.0), 0.0, params.max_range)
+
+    def _observe(self, key, state: EnvState, params: EnvParams):
+        """-> observation (obs_dim,), nearest group reading in metres ()."""
+        groups = self.scan(key, state, params).reshape(self.beam_groups, -1).min(axis=1)
+        delta = state.goal - state.pos
+        psi = jnp.arctan2(delta[1], delta[0]) - state.yaw
+        head = jnp.stack([
+            jnp.minimum(jnp.linalg.norm(delta) / params.map_size, 1.0),
+            0.5 * (jnp.cos(psi) + 1.0),
+            0.5 * (jnp.sin(psi) + 1.0),
+        ])
+        obs = jnp.concatenate([head, groups / params.max_range])
+        return obs.astype(jnp.float32), groups.min()
+
+    def get_obs(self, key, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        params = self.default_params if params is None else params
+        return self._observe(key, state, params)[0]
+
+    # ----------------------------------------------------------------- map sampling
+    def reset_env(self, key, params: EnvParams):
+        """A fresh map, start and goal (SPEC §2). -> obs (obs_dim,), state."""
+        k_sg, k_yaw, k_obs, k_noise = jax.random.split(key, 4)
+        start, goal = self._sample_start_goal(k_sg, params)
+        yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
+        obstacles = self._sample_obstacles(k_obs, start, goal, params)
+        state = EnvState(pos=start, yaw=yaw, goal=goal, time=jnp.int32(0), **obstacles)
+        return self._observe(k_noise, state, params)[0], state
+
+    def _sample_start_goal(self, key, params: EnvParams):
+        """Start and goal uniform in the spawn square, at least `min_start_goal_dist` apart
+        (rejection over `placement_tries` candidate pairs; the corner farthest from the start if
+        every candidate fails, which needs a distance ≤ the square's half-diagonal)."""
+        lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
+        pts = jax.random.uniform(key, (self.placement_tries, 2, 2), minval=lo, maxval=hi)
+        ok = jnp.linalg.norm(pts[:, 0] - pts[:, 1], axis=-1) >= params.min_start_goal_dist
+        pick = pts[jnp.argmax(ok)]
+        start = pick[0]
+        corner = jnp.where(start < 0.5 * params.map_size, hi, lo)
+        goal = jnp.where(jnp.any(ok), pick[1], corner)
+        return start, goal
+
+    def _sample_obstacles(self, key, start, goal, params: EnvParams) -> dict[str, jax.Array]:
+        """Z = num_static + num_dynamic random star polygons, areas ~ N(ρL²/Z, (std·mean)²)
+        clipped, each placed at the first of `placement_tries` uniform centres that keeps it
+        `clearance` away from start and goal. An obstacle with no clear try is left out (see
+        tests/test_env.py for how rare that is)."""
+        M, V, K = self.max_obstacles, self.max_vertices, self.placement_tries
+        count = params.num_static + params.num_dynamic
+        mean_area = params.density * params.map_size**2 / jnp.maximum(count, 1)
+        k_area, k_nv, k_shape, k_pos, k_vel = jax.random.split(key, 5)
+        rel_area = jnp.clip(
+            1.0 + params.area_std * jax.random.normal(k_area, (M,)), params.area_min, params.area_max
+        )
+        num_vertices = jax.random.randint(k_nv, (M,), params.min_vertices, params.max_vertices + 1)
+        shape_fn = lambda k, a, n: geometry.star_polygon(k, a, n, V, params.irregularity, params.spikiness)
+        shapes = jax.vmap(shape_fn)(jax.random.split(k_shape, M), rel_area * mean_area, num_vertices)
+        cands = jax.random.uniform(k_pos, (M, K, 2), minval=0.0, maxval=params.map_size)
+
+        def clear(centres, shape):  # (K, 2), (V, 2) -> (K,)
+            points = jnp.concatenate([start - centres, goal - centres])  # in the shape's frame
+            dist, inside = geometry.polygon_clearance(points, shape)
+            ok = (dist >= params.clearance) & ~inside
+            return ok[:K] & ok[K:]
+
+        ok = jax.vmap(clear)(cands, shapes)  # (M, K)
+        centres = cands[jnp.arange(M), jnp.argmax(ok, axis=1)]
+        slot = jnp.arange(M)
+        active = (slot < count) & jnp.any(ok, axis=1)
+        dynamic = active & (slot >= params.num_static)
+        velocity = jax.random.uniform(k_vel, (M, 2), minval=-params.dynamic_speed, maxval=params.dynamic_speed)
+        return {
+            "centres": centres,
+            "shapes": shapes,
+            "num_vertices": num_vertices.astype(jnp.int32),
+            "active": active,
+            "dynamic": dynamic,
+            "velocity": jnp.where(dynamic[:, None], velocity, 0.0),
+        }
+
+    # ----------------------------------------------------------------- validation
+    def check_params(self, params: EnvParams) -> EnvParams:
+        """Raise ValueError naming the first invalid setting and its allowed range.
+
+        Call it on concrete params (`make` does); inside jit the values are traced and unchecked."""
+        p = params
+
+        def need(ok, msg):
+            if not ok:
+                raise ValueError(msg)
+
+        def positive(name):
+            value = getattr(p, name)
+            need(value > 0, f"{name} must be > 0, got {value}")
+
+        for name in ["map_size", "dt", "max_speed", "max_yaw_rate", "uav_radius", "goal_radius", "max_range"]:
+            positive(name)
+        need(isinstance(p.max_steps, int) and p.max_steps >= 1, f"max_steps must be an integer >= 1, got {p.max_steps}")
+        for name in ["num_static", "num_dynamic"]:
+            value = getattr(p, name)
+            need(isinstance(value, int) and value >= 0, f"{name} must be an integer >= 0, got {value}")
+        total = p.num_static + p.num_dynamic
+        need(total <= self.max_obstacles, f"num_static + num_dynamic must be <= max_obstacles ({self.max_obstacles}), got {total}")
+        need(0.0 < p.density < 1.0, f"density must be in (0, 1), got {p.density}")
+        need(p.area_std >= 0, f"area_std must be >= 0, got {p.area_std}")
+        need(0 < p.area_min <= 1.0 <= p.area_max, f"need 0 < area_min <= 1 <= area_max, got {p.area_min}, {p.area_max}")
+        need(p.clearance >= 0, f"clearance must be >= 0, got {p.clearance}")
+        need(
+            isinstance(p.min_vertices, int) and isinstance(p.max_vertices, int)
+            and 3 <= p.min_vertices <= p.max_vertices <= self.max_vertices,
+            f"need 3 <= min_vertices <= max_vertices <= {self.max_vertices} (NavEnv.max_vertices), "
+            f"got {p.min_vertices}, {p.max_vertices}",
+        )
+        need(0.0 <= p.irregularity < 1.0, f"irregularity must be in [0, 1), got {p.irregularity}")
+        need(p.spikiness >= 0.0, f"spikiness must be >= 0, got {p.spikiness}")
+        need(p.dynamic_speed >= 0 and p.dynamic_noise >= 0, "dynamic_speed and dynamic_noise must be >= 0")
+        need(0.0 < p.fov_half_angle <= math.pi, f"fov_half_angle must be in (0, π], got {p.fov_half_angle}")
+        need(p.sensor_noise >= 0.0, f"sensor_noise must be >= 0 (0 turns it off), got {p.sensor_noise}")
+        need(0 <= p.spawn_margin < p.map_size / 2, f"spawn_margin must be in [0, map_size/2), got {p.spawn_margin}")
+        half_diag = (p.map_size - 2 * p.spawn_margin) / math.sqrt(2)
+        need(
+            0 <= p.min_start_goal_dist <= half_diag,
+            f"min_start_goal_dist must be in [0, {half_diag:.3f}] (half the spawn square's diagonal), got {p.min_start_goal_dist}",
+        )
+        return params
+
+
+def _wrap_angle(a: jax.Array) -> jax.Array:
+    """Wrap to (-π, π]."""
+    return jnp.pi - jnp.mod(jnp.pi - a, 2.0 * jnp.pi)

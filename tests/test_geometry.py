@@ -1,0 +1,155 @@
+"""Geometry against independent float64 references, degenerate cases included."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav import geometry
+from reference import (cast_rays_ref, grazing_margin, point_in_polygon_ref, point_segment_distance_ref,
+                       polygon_area_ref, segments_intersect_ref)
+
+cast = jax.jit(geometry.cast_rays)
+R = 7.0
+
+
+def test_cast_rays_random_segments_match_float64_reference():
+    rng = np.random.default_rng(0)
+    checked = 0
+    for scene in range(300):
+        E = int(rng.integers(1, 40))
+        segs = rng.uniform(0, 10, (E, 2, 2)).astype(np.float32)
+        mask = rng.random(E) < 0.8
+        origin = rng.uniform(0, 10, 2).astype(np.float32)
+        angles = rng.uniform(-np.pi, np.pi, 64).astype(np.float32)
+        got = np.asarray(cast(origin, angles, segs, mask, R))
+        want = cast_rays_ref(origin, angles, segs, mask, R)
+        assert np.all(np.isfinite(got))
+        # Rays that pass within 1e-5 rad of an endpoint are ill-conditioned in float32 (graze vs
+        # hit); they are covered exactly by the degenerate tests below.
+        ok = grazing_margin(origin, angles, segs, mask) > 1e-5
+        np.testing.assert_allclose(got[ok], want[ok], atol=1e-4, rtol=0, err_msg=f"scene {scene}")
+        checked += ok.sum()
+    assert checked > 15000
+
+
+def test_cast_rays_on_generated_maps_match_reference():
+    import jaxnav
+
+    rng = np.random.default_rng(1)
+    checked = 0
+    for name in jaxnav.SCENARIOS:
+        env, params = jaxnav.make(name)
+        keys = jax.random.split(jax.random.PRNGKey(7), 16)
+        _, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+        segs, mask = jax.vmap(env.obstacle_segments, in_axes=(0, None))(states, params)
+        for i in range(16):
+            origin = rng.uniform(0.3, 9.7, 2).astype(np.float32)
+            angles = rng.uniform(-np.pi, np.pi, 180).astype(np.float32)
+            got = np.asarray(cast(origin, angles, segs[i], mask[i], R))
+            want = cast_rays_ref(origin, angles, segs[i], mask[i], R)
+            ok = grazing_margin(origin, angles, segs[i], mask[i]) > 1e-5
+            np.testing.assert_allclose(got[ok], want[ok], atol=1e-4, rtol=0)
+            checked += ok.sum()
+    assert checked > 12000
+
+
+SQUARE = np.array([[2.0, -1.0], [4.0, -1.0], [4.0, 1.0], [2.0, 1.0]], np.float32)  # ccw, x in [2, 4]
+
+
+def square_segments(verts=SQUARE):
+    return np.stack([verts, np.roll(verts, -1, 0)], 1)
+
+
+def test_ray_through_vertex_hits_at_the_vertex():
+    # Ray at 45° from (1, -2) passes exactly through the corner (2, -1).
+    got = cast(jnp.array([1.0, -2.0]), jnp.array([np.pi / 4]), square_segments(), jnp.ones(4, bool), R)
+    np.testing.assert_allclose(got, [np.sqrt(2.0)], atol=1e-6)
+    # Straight at the middle of an edge, and straight through the corner (4, 1) from outside.
+    got = cast(jnp.array([0.0, 0.0]), jnp.array([0.0, np.arctan2(1.0, 4.0)]), square_segments(), jnp.ones(4, bool), R)
+    np.testing.assert_allclose(got, [2.0, 2.0 / np.cos(np.arctan2(1.0, 4.0))], atol=1e-5)
+
+
+def test_ray_along_an_edge_of_a_closed_ring_hits_its_near_vertex():
+    # From (0, 1) along +x: collinear with the top edge (2,1)-(4,1); the ring's left edge ends there.
+    got = cast(jnp.array([0.0, 1.0]), jnp.array([0.0]), square_segments(), jnp.ones(4, bool), R)
+    np.testing.assert_allclose(got, [2.0], atol=1e-6)
+
+
+def test_parallel_and_isolated_collinear_segments_are_missed_without_nan():
+    segs = np.array([[[1.0, 0.5], [3.0, 0.5]], [[1.0, 0.0], [3.0, 0.0]]], np.float32)
+    got = cast(jnp.zeros(2), jnp.array([0.0, np.pi]), segs, jnp.ones(2, bool), R)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_array_equal(got, [R, R])  # parallel above; along (grazes); and backwards
+    # ...but a ray crossing them is hit at the first one.
+    got = cast(jnp.array([2.0, -1.0]), jnp.array([np.pi / 2]), segs, jnp.ones(2, bool), R)
+    np.testing.assert_allclose(got, [1.0], atol=1e-6)
+
+
+def test_origin_on_a_segment_or_vertex_reads_zero():
+    segs = square_segments()
+    for origin in ([3.0, 1.0], [2.0, 0.0], [4.0, 1.0]):
+        got = cast(jnp.array(origin), jnp.linspace(-np.pi, np.pi, 11), segs, jnp.ones(4, bool), R)
+        np.testing.assert_array_equal(got, np.zeros(11))
+    # ...unless that segment is masked.
+    got = cast(jnp.array([3.0, 1.0]), jnp.array([np.pi / 2]), segs, jnp.array([True, True, False, True]), R)
+    np.testing.assert_array_equal(got, [R])
+
+
+def test_zero_length_masked_and_out_of_range():
+    segs = np.array([[[1.0, 1.0], [1.0, 1.0]], [[9.0, -1.0], [9.0, 1.0]]], np.float32)
+    got = cast(jnp.zeros(2), jnp.array([np.pi / 4, 0.0]), segs, jnp.ones(2, bool), R)
+    np.testing.assert_array_equal(got, [R, R])  # a point is grazed; a wall at 9 m is beyond 7 m
+    got = cast(jnp.zeros(2), jnp.array([0.0]), segs, jnp.zeros(2, bool), 100.0)
+    np.testing.assert_array_equal(got, [100.0])
+    got = cast(jnp.zeros(2), jnp.array([0.0]), segs, jnp.ones(2, bool), 100.0)
+    np.testing.assert_allclose(got, [9.0], atol=1e-5)
+
+
+def test_cast_rays_gradient_free_of_nan_on_degenerate_inputs():
+    segs = jnp.asarray(np.concatenate([square_segments(), np.zeros((1, 2, 2), np.float32)]))
+    out = jax.vmap(lambda o: cast(o, jnp.linspace(-np.pi, np.pi, 33), segs, jnp.ones(5, bool), R))(
+        jnp.array([[0.0, 0.0], [2.0, -1.0], [3.0, 1.0], [0.0, 1.0], [3.0, 0.0]]))
+    assert np.all(np.isfinite(out)) and np.all(out >= 0) and np.all(out <= R)
+    # Inside the square every ray hits a wall of it within its diagonal.
+    assert np.all(out[4] <= np.sqrt(5.0) + 1e-5)
+
+
+@pytest.mark.parametrize("n", [3, 5, 10])
+def test_star_polygon_has_the_target_area_and_is_simple(n):
+    keys = jax.random.split(jax.random.PRNGKey(n), 200)
+    areas = jnp.linspace(0.5, 8.0, 200)
+    verts = jax.vmap(lambda k, a: geometry.star_polygon(k, a, n, 10, 0.6, 0.45))(keys, areas)
+    for v, a in zip(np.asarray(verts), np.asarray(areas)):
+        np.testing.assert_allclose(polygon_area_ref(v[:n]), a, rtol=1e-4)
+        assert np.all(v[n:] == v[0])  # padding repeats vertex 0
+        # Star-shaped about the origin: angles strictly increase around the ring.
+        ang = np.arctan2(v[:n, 1], v[:n, 0])
+        steps = np.mod(np.roll(ang, -1) - ang, 2 * np.pi)
+        assert np.all(steps > 0)
+        np.testing.assert_allclose(steps.sum(), 2 * np.pi, rtol=1e-5)  # winds exactly once
+    np.testing.assert_allclose(jax.vmap(geometry.polygon_area, in_axes=(0, None))(verts, n), areas, rtol=1e-4)
+
+
+def test_polygon_clearance_matches_reference():
+    rng = np.random.default_rng(3)
+    for i in range(40):
+        n = int(rng.integers(3, 11))
+        verts = np.asarray(geometry.star_polygon(jax.random.PRNGKey(i), 3.0, n, 10, 0.6, 0.45))
+        pts = rng.uniform(-3, 3, (50, 2)).astype(np.float32)
+        dist, inside = geometry.polygon_clearance(jnp.asarray(pts), jnp.asarray(verts))
+        for p, d, ins in zip(pts, np.asarray(dist), np.asarray(inside)):
+            want = min(point_segment_distance_ref(p, verts[k], verts[(k + 1) % n]) for k in range(n))
+            np.testing.assert_allclose(d, want, atol=1e-5)
+            if want > 1e-4:
+                assert bool(ins) == point_in_polygon_ref(p, verts[:n])
+
+
+def test_segments_cross_matches_reference_including_touching_and_collinear():
+    rng = np.random.default_rng(4)
+    # Integer coordinates make touching and collinear cases common and exactly representable.
+    for _ in range(50):
+        p0, p1 = rng.integers(0, 5, (2, 2)).astype(np.float32)
+        segs = rng.integers(0, 5, (30, 2, 2)).astype(np.float32)
+        got = np.asarray(geometry.segments_cross(jnp.asarray(p0), jnp.asarray(p1), jnp.asarray(segs)))
+        want = [segments_intersect_ref(p0, p1, s[0], s[1]) for s in segs]
+        np.testing.assert_array_equal(got, want)
