@@ -25,11 +25,12 @@ def scenario_params(name: str, **overrides) -> EnvParams:
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; choose one of {sorted(SCENARIOS)}")
     num_static, num_dynamic, density = SCENARIOS[name]
-    fields = set(EnvParams.__dataclass_fields__)
-    unknown = sorted(set(overrides) - fields)
+    known = set(EnvParams.__dataclass_fields__)
+    unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ValueError(f"unknown EnvParams field(s) {unknown}; valid fields: {sorted(fields)}")
-    return EnvParams(num_static=num_static, num_dynamic=num_dynamic, density=density, **overrides)
+        raise ValueError(f"unknown EnvParams field(s) {unknown}; valid fields: {sorted(known)}")
+    fields = {"num_static": num_static, "num_dynamic": num_dynamic, "density": density, **overrides}
+    return EnvParams(**fields)
 
 
 def make(name: str = "training", env: NavEnv | None = None, **overrides) -> tuple[NavEnv, EnvParams]:

@@ -1,0 +1,282 @@
+"""NavEnv: map sampling, sensing, dynamics, termination, vmapping and input checks."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import geometry
+from jaxnav.env import EnvParams, EnvState, NavEnv
+from reference import point_in_polygon_ref, point_segment_distance_ref, polygon_area_ref
+
+ENV = NavEnv()
+
+
+@pytest.fixture(scope="module")
+def maps():
+    """2,000 reset states of every scenario (one compiled reset serves all five)."""
+    reset = jax.jit(jax.vmap(ENV.reset, in_axes=(0, None)))
+    out = {}
+    for i, name in enumerate(jaxnav.SCENARIOS):
+        _, params = jaxnav.make(name)
+        obs, states = reset(jax.random.split(jax.random.PRNGKey(100 + i), 2000), params)
+        out[name] = (params, jax.device_get(obs), jax.device_get(states))
+    return out
+
+
+def test_density_of_generated_maps_is_near_rho(maps):
+    for name, (params, _, st) in maps.items():
+        areas = np.array([[polygon_area_ref(st.shapes[m, j, : st.num_vertices[m, j]]) if st.active[m, j] else 0.0
+                           for j in range(ENV.max_obstacles)] for m in range(200)])
+        coverage = areas.sum(1) / params.map_size**2
+        assert abs(coverage.mean() - params.density) < 0.03 * params.density, name
+        count = params.num_static + params.num_dynamic
+        # Obstacles with no clear placement are left out: that must be rare.
+        assert (st.active.sum(1) == count).mean() > 0.998, name
+        assert not np.any(st.active[:, count:])
+        assert np.all(st.dynamic.sum(1) <= params.num_dynamic)
+
+
+def test_start_and_goal_are_always_clear(maps):
+    for name, (params, _, st) in maps.items():
+        lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
+        assert np.all((st.pos >= lo) & (st.pos <= hi) & (st.goal >= lo) & (st.goal <= hi))
+        assert np.all(np.linalg.norm(st.pos - st.goal, axis=1) >= params.min_start_goal_dist - 1e-5)
+        for m in range(300):
+            for j in np.flatnonzero(st.active[m]):
+                verts = st.centres[m, j] + st.shapes[m, j, : st.num_vertices[m, j]]
+                for p in (st.pos[m], st.goal[m]):
+                    d = min(point_segment_distance_ref(p, verts[k], verts[(k + 1) % len(verts)]) for k in range(len(verts)))
+                    assert d >= params.clearance - 1e-4 and not point_in_polygon_ref(p, verts), name
+
+
+def test_reset_observations_in_unit_box(maps):
+    for name, (_, obs, _) in maps.items():
+        assert obs.shape == (2000, 23) and np.all(np.isfinite(obs))
+        assert np.all((obs >= 0) & (obs <= 1)), name
+
+
+@pytest.fixture(scope="module")
+def rollout():
+    """Random-action episodes with auto-reset on a stack of all five scenarios' params."""
+    names = list(jaxnav.SCENARIOS)
+    params = jaxnav.stack_params([jaxnav.make(n)[1] for n in names])  # (5,) leading axis
+
+    def run(key):
+        k0, k1 = jax.random.split(key)
+        obs, st = jax.vmap(jax.vmap(ENV.reset, in_axes=(0, None)), in_axes=(0, 0))(
+            jax.random.split(k0, (5, 32)), params)
+
+        def body(st, k):
+            ka, ks = jax.random.split(k)
+            a = jax.random.uniform(ka, (5, 32, 2), minval=-1.0, maxval=1.0)
+            step = jax.vmap(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)), in_axes=(0, 0, 0, 0))
+            obs, st, r, d, info = step(jax.random.split(ks, (5, 32)), st, a, params)
+            return st, (obs, r, d, info, st.centres, st.velocity, st.dynamic)
+
+        return jax.lax.scan(body, st, jax.random.split(k1, 400))[1]
+
+    return names, params, jax.device_get(jax.jit(run)(jax.random.PRNGKey(0)))
+
+
+def test_observations_in_unit_box_and_finite_over_random_episodes(rollout):
+    names, _, (obs, r, d, info, *_rest) = rollout
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+    assert np.all((obs >= 0) & (obs <= 1))
+    assert np.all((info["obs"] >= 0) & (info["obs"] <= 1))
+    for i, name in enumerate(names):
+        assert d[:, i].sum() > 32, f"{name}: random episodes should end"
+        # Rewards are ±R on terminal steps and bounded shaping otherwise.
+        term = info["terminated"][:, i]
+        assert np.all(np.isin(r[:, i][term], [100.0, -100.0]))
+        assert np.all((r[:, i][~term] >= -1.0) & (r[:, i][~term] <= 0.5 + 1e-6))
+
+
+def test_dynamic_obstacles_stay_in_velocity_box_and_map(rollout):
+    names, params, (*_, centres, velocity, dynamic) = rollout
+    i = names.index("dynamic")
+    assert dynamic[:, i].sum(-1).max() == 6
+    assert np.all(np.abs(velocity[:, i]) <= params.dynamic_speed[i] + 1e-6)
+    moving = dynamic[:, i]
+    assert np.all((centres[:, i][moving] >= 0) & (centres[:, i][moving] <= params.map_size[i]))
+    assert np.all(velocity[:, i][~moving] == 0)
+    assert np.abs(velocity[:, i][moving]).mean() > 0.05
+    for j in range(4):  # static scenarios never move
+        assert np.all(velocity[:, j] == 0)
+
+
+def empty_state(params, pos, yaw, goal, obstacles=()):
+    """A hand-made state: `obstacles` is a list of (V_j, 2) absolute ccw vertex arrays."""
+    M, V = ENV.max_obstacles, ENV.max_vertices
+    centres = np.zeros((M, 2), np.float32)
+    shapes = np.zeros((M, V, 2), np.float32)
+    nv = np.full(M, 3, np.int32)
+    active = np.zeros(M, bool)
+    for j, verts in enumerate(obstacles):
+        verts = np.asarray(verts, np.float32)
+        centres[j] = verts.mean(0)
+        shapes[j, : len(verts)] = verts - centres[j]
+        shapes[j, len(verts):] = verts[0] - centres[j]
+        nv[j], active[j] = len(verts), True
+    return EnvState(pos=jnp.array(pos, jnp.float32), yaw=jnp.float32(yaw), goal=jnp.array(goal, jnp.float32),
+                    centres=jnp.asarray(centres), shapes=jnp.asarray(shapes), num_vertices=jnp.asarray(nv),
+                    active=jnp.asarray(active), dynamic=jnp.zeros(M, bool), velocity=jnp.zeros((M, 2)),
+                    time=jnp.int32(0))
+
+
+def drive(state, params, action, steps):
+    """Step without reset; returns per-step (reward, terminated, truncated, goal, collision, obs)."""
+    def body(st, k):
+        obs, st, r, d, info = ENV.step_env(k, st, jnp.asarray(action, jnp.float32), params)
+        return st, (r, info["terminated"], info["truncated"], info["goal"], info["collision"], obs)
+
+    return jax.device_get(jax.jit(lambda s: jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(0), steps)))(state)[1])
+
+
+FULL_AHEAD = [1.0, 0.0]  # v = 0.5 m/s, ω = 0: 0.15 m per step
+
+
+def first(x):
+    return int(np.argmax(x)) + 1 if x.any() else None
+
+
+def test_driving_into_a_wall_collides_at_the_right_step():
+    params = jaxnav.make("training", num_static=0)[1]
+    # x_k = 5.05 + 0.15 k; the disk leaves the map when x_k + 0.2 > 10, i.e. k = 32.
+    r, term, trunc, goal, col, _ = drive(empty_state(params, [5.05, 5.0], 0.0, [1.5, 1.5]), params, FULL_AHEAD, 40)
+    assert first(col) == 32 and first(term) == 32 and not goal.any()
+    assert r[31] == -100.0 and np.all(r[:31] > -100.0)
+
+
+def test_driving_into_an_obstacle_collides_at_the_right_step():
+    params = jaxnav.make("training", num_static=0)[1]
+    box = [[7.0, 4.0], [8.0, 4.0], [8.0, 6.0], [7.0, 6.0]]
+    # Disk touches the face x = 7 when x_k >= 6.8: 1.05 + 0.15 k >= 6.8 -> k = 39 (x = 6.9).
+    r, term, _, goal, col, _ = drive(empty_state(params, [1.05, 5.0], 0.0, [1.5, 8.5], [box]), params, FULL_AHEAD, 60)
+    assert first(col) == 39 and r[38] == -100.0 and not goal.any()
+
+
+def test_thin_spike_is_not_tunnelled_through():
+    # A 1 cm-wide spike across the path and a tiny UAV: the disk test at the positions before
+    # (x = 4.95) and after (x = 5.10) misses it; only the swept test can see the crossing.
+    params = jaxnav.make("training", num_static=0, uav_radius=0.01)[1]
+    spike = [[5.0, 3.0], [5.01, 3.0], [5.005, 7.0]]
+    state = empty_state(params, [0.9, 5.0], 0.0, [1.5, 8.5], [spike])
+    r, term, _, _, col, _ = drive(state, params, FULL_AHEAD, 40)
+    k = first(col)  # x_k = 0.9 + 0.15 k crosses 5.0 between k = 27 (4.95) and k = 28 (5.10)
+    assert k == 28
+    verts = np.array(spike)
+    for x in (0.9 + 0.15 * 27, 0.9 + 0.15 * 28):
+        assert min(point_segment_distance_ref([x, 5.0], verts[i], verts[(i + 1) % 3]) for i in range(3)) > 0.04
+
+
+def test_reaching_the_goal_ends_with_plus_R():
+    params = jaxnav.make("training", num_static=0)[1]
+    # |x_k - 8| <= 0.5 first at 5.05 + 0.15 k >= 7.5 -> k = 17.
+    r, term, trunc, goal, col, obs = drive(empty_state(params, [5.05, 5.0], 0.0, [8.0, 5.0]), params, FULL_AHEAD, 25)
+    assert first(goal) == 17 and first(term) == 17 and not col[:17].any()
+    assert r[16] == 100.0 and not trunc.any()
+    # Before the goal: reward = α v - β|ω| - λ max(1 - c, 0), and the goal is dead ahead.
+    c = obs[:16, 3:].min(1) * params.max_range
+    np.testing.assert_allclose(r[:16], 0.5 - 0.5 * np.maximum(1.0 - c, 0.0), atol=1e-5)
+    np.testing.assert_allclose(obs[:16, 1], 1.0, atol=1e-5)  # (cos ψ + 1)/2 with ψ = 0
+    np.testing.assert_allclose(obs[:16, 0], (8.0 - (5.05 + 0.15 * np.arange(1, 17))) / 10.0, atol=1e-5)
+
+
+def test_truncation_at_300_steps_is_not_termination():
+    params = jaxnav.make("training", num_static=0)[1]
+    hover = [-1.0, 0.3]  # v = 0, turning on the spot
+    state = empty_state(params, [5.0, 5.0], 0.0, [1.5, 1.5])
+    r, term, trunc, goal, col, _ = drive(state, params, hover, 300)
+    assert not term.any() and first(trunc) == 300 and trunc.sum() == 1
+    np.testing.assert_allclose(r[:299], -0.5 * 0.3, atol=1e-5)  # -β|ω|, nothing within 1 m
+    # With auto-reset the next state is a fresh episode and info keeps the old observation.
+    st = state.replace(time=jnp.int32(299))
+    obs, new, rew, done, info = jax.jit(ENV.step)(jax.random.PRNGKey(1), st, jnp.array(hover), params)
+    assert bool(done) and bool(info["truncated"]) and not bool(info["terminated"])
+    assert int(new.time) == 0 and float(info["discount"]) == 1.0
+    assert not np.allclose(np.asarray(obs), np.asarray(info["obs"]))
+
+
+def test_sensor_matches_user_ray_casting_on_obstacle_segments(maps):
+    params, _, st = maps["static3"]
+    params = params.replace(sensor_noise=0.0)
+    idx = np.arange(64)
+    states = jax.tree.map(lambda x: x[idx], st)
+    scans = jax.vmap(ENV.scan, in_axes=(None, 0, None))(jax.random.PRNGKey(0), states, params)
+
+    def user(s):
+        segs, mask = ENV.obstacle_segments(s, params)
+        return geometry.cast_rays(s.pos, ENV.beam_angles(s, params), segs, mask, params.max_range)
+
+    np.testing.assert_allclose(scans, jax.vmap(user)(states), atol=1e-4)
+    assert np.all(np.asarray(scans).min(1) < params.max_range)  # walls are seen
+
+
+def test_sensor_noise_only_on_hits_and_zero_turns_it_off(maps):
+    params, _, st = maps["training"]
+    states = jax.tree.map(lambda x: x[:64], st)
+    keys = jax.random.split(jax.random.PRNGKey(5), 64)
+    clean = jax.vmap(ENV.scan, in_axes=(0, 0, None))(keys, states, params.replace(sensor_noise=0.0))
+    noisy = jax.vmap(ENV.scan, in_axes=(0, 0, None))(keys, states, params)
+    clean, noisy = np.asarray(clean), np.asarray(noisy)
+    miss = clean == params.max_range
+    assert miss.any() and np.all(noisy[miss] == params.max_range)
+    delta = (noisy - clean)[~miss & (clean > 0.5) & (clean < 6.5)]
+    assert abs(delta.std() - 0.08) < 0.005 and abs(delta.mean()) < 0.005
+
+
+def test_vmapped_steps_equal_single_steps(maps):
+    params, _, st = maps["dynamic"]
+    states = jax.tree.map(lambda x: x[:6], st)
+    keys = jax.random.split(jax.random.PRNGKey(9), 6)
+    actions = jax.random.uniform(jax.random.PRNGKey(10), (6, 2), minval=-1, maxval=1)
+    step = jax.jit(ENV.step)
+    batched = jax.jit(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
+    for i in range(6):
+        single = step(keys[i], jax.tree.map(lambda x: x[i], states), actions[i], params)
+        jax.tree.map(lambda b, s: np.testing.assert_allclose(b[i], s, atol=1e-6), batched, single)
+
+
+def test_stacked_scenario_params_equal_each_scenario_alone():
+    names = list(jaxnav.SCENARIOS)
+    plist = [jaxnav.make(n)[1] for n in names]
+    keys = jax.random.split(jax.random.PRNGKey(3), 5)
+    obs, st = jax.jit(jax.vmap(ENV.reset))(keys, jaxnav.stack_params(plist))
+    reset = jax.jit(ENV.reset)
+    for i, p in enumerate(plist):
+        o, s = reset(keys[i], p)
+        np.testing.assert_allclose(obs[i], o, atol=1e-6)
+        assert int(st.active[i].sum()) == p.num_static + p.num_dynamic
+
+
+@pytest.mark.parametrize("overrides, needle", [
+    ({"density": 1.5}, "density"), ({"density": 0.0}, "density"), ({"num_static": -1}, "num_static"),
+    ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"), ({"max_steps": 0}, "max_steps"),
+    ({"sensor_noise": -0.1}, "sensor_noise"), ({"max_vertices": 11}, "max_vertices"), ({"max_range": 0.0}, "max_range"),
+])
+def test_invalid_settings_raise_a_clear_error(overrides, needle):
+    with pytest.raises(ValueError, match=needle):
+        jaxnav.make("training", **overrides)
+
+
+def test_unknown_scenario_field_and_bad_action_shape():
+    with pytest.raises(ValueError, match="unknown scenario"):
+        jaxnav.make("mars")
+    with pytest.raises(ValueError, match="unknown EnvParams field"):
+        jaxnav.make("training", densty=0.2)
+    with pytest.raises(ValueError, match="num_beams"):
+        NavEnv(num_beams=181)
+    env, params = jaxnav.make("training")
+    obs, st = env.reset(jax.random.PRNGKey(0), params)
+    with pytest.raises(ValueError, match=r"action must have shape \(2,\)"):
+        env.step(jax.random.PRNGKey(0), st, jnp.zeros(3), params)
+
+
+def test_spaces_describe_the_data():
+    env, params = jaxnav.make("training")
+    obs, st = env.reset(jax.random.PRNGKey(0), params)
+    assert env.observation_space(params).shape == obs.shape == (23,)
+    assert bool(env.observation_space(params).contains(obs))
+    a = env.action_space(params).sample(jax.random.PRNGKey(1))
+    assert a.shape == (env.num_actions,) and bool(env.action_space(params).contains(a))
