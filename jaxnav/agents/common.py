@@ -201,6 +201,11 @@ def critic_module(hp: HParams) -> networks.TwinQ:
     return networks.TwinQ(hp.head_sizes, hp.negative_slope)
 
 
+def feature_dim(hp: HParams) -> int:
+    """Size of the backbone feature ``h``."""
+    return hp.lstm_size if hp.recurrent else hp.feature_sizes[-1]
+
+
 def dummy_window(hp: HParams) -> jax.Array:
     return jnp.zeros((1, hp.replay_history, hp.obs_dim), jnp.float32)
 
@@ -210,7 +215,7 @@ def init_params(key: jax.Array, hp: HParams) -> dict:
     bb = backbone_module(hp)
     window = dummy_window(hp)
     critic_bb = bb.init(k_bb, window)
-    h = bb.apply(critic_bb, window)
+    h = jnp.zeros((1, feature_dim(hp)), jnp.float32)
     params = {
         "critic": {
             "backbone": critic_bb,
