@@ -160,6 +160,43 @@ class NavEnv:
         info["obs"] = obs_st
         return obs, state, reward, done, info
 
+    def step_batch(
+        self,
+        keys: jax.Array,
+        states: EnvState,
+        actions: jax.Array,
+        params: EnvParams,
+        reset_chunk: int | None = None,
+    ):
+        """`jax.vmap(step)` over a batch that shares `params`, with the same results, but sampling
+        a new map only for the environments that finished.
+
+        keys (B,), states (B, ...), actions (B, 2) -> obs (B, obs_dim), states, reward (B,),
+        done (B,), info. Under plain vmap every environment pays for a reset (map sampling)
+        on every step, because `select` evaluates both branches; here the finished ones are
+        gathered `reset_chunk` at a time (default B/16) in a `while_loop`, reset, and scattered
+        back, so the cost follows the number of episodes that actually end.
+        """
+        B = keys.shape[0]
+        C = reset_chunk or max(1, B // 16)
+        split = jax.vmap(jax.random.split)(keys)
+        obs, st, reward, done, info = jax.vmap(self.step_env, in_axes=(0, 0, 0, None))(
+            split[:, 0], states, actions, params)
+        info["obs"] = obs
+        order = jnp.concatenate([jnp.argsort(~done, stable=True), jnp.zeros(C, jnp.int32)])
+        n_done = jnp.sum(done)
+
+        def body(carry):
+            i, obs, st = carry
+            idx = jax.lax.dynamic_slice(order, (i * C,), (C,))
+            obs_re, st_re = jax.vmap(self.reset_env, in_axes=(0, None))(split[idx, 1], params)
+            dest = jnp.where(i * C + jnp.arange(C) < n_done, idx, B)  # B is out of range: dropped
+            put = lambda a, b: a.at[dest].set(b, mode="drop")
+            return i + 1, put(obs, obs_re), jax.tree.map(put, st, st_re)
+
+        _, obs, st = jax.lax.while_loop(lambda c: c[0] * C < n_done, body, (jnp.int32(0), obs, st))
+        return obs, st, reward, done, info
+
     # ----------------------------------------------------------------- dynamics
     def step_env(self, key, state: EnvState, action, params: EnvParams):
         """Step without reset; same signature as gymnax's `step_env`."""

@@ -280,3 +280,20 @@ def test_spaces_describe_the_data():
     assert bool(env.observation_space(params).contains(obs))
     a = env.action_space(params).sample(jax.random.PRNGKey(1))
     assert a.shape == (env.num_actions,) and bool(env.action_space(params).contains(a))
+
+
+def test_step_batch_equals_vmapped_step(maps):
+    params, _, st = maps["training"]
+    B = 96
+    states = jax.tree.map(lambda x: x[:B], st)
+    # Many episodes about to time out, so that several reset chunks are needed.
+    states = states.replace(time=jax.random.randint(jax.random.PRNGKey(1), (B,), 285, 300))
+    keys = jax.random.split(jax.random.PRNGKey(2), B)
+    actions = jax.random.uniform(jax.random.PRNGKey(3), (B, 2), minval=-1, maxval=1)
+    want = jax.jit(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
+    got = jax.jit(lambda k, s, a: ENV.step_batch(k, s, a, params, reset_chunk=4))(keys, states, actions)
+    assert 8 < int(want[3].sum()) < B
+    # Same programs up to XLA's fusion choices: equal to float rounding, discrete fields exactly.
+    jax.tree.map(lambda w, g: np.testing.assert_allclose(g, w, atol=2e-5), want, got)
+    np.testing.assert_array_equal(got[1].num_vertices, want[1].num_vertices)
+    np.testing.assert_array_equal(got[1].time, want[1].time)
