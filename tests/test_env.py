@@ -287,7 +287,7 @@ def test_step_batch_equals_vmapped_step(maps):
     B = 96
     states = jax.tree.map(lambda x: x[:B], st)
     # Many episodes about to time out, so that several reset chunks are needed.
-    states = states.replace(time=jax.random.randint(jax.random.PRNGKey(1), (B,), 285, 300))
+    states = states.replace(time=jax.random.randint(jax.random.PRNGKey(1), (B,), 298, 300))
     keys = jax.random.split(jax.random.PRNGKey(2), B)
     actions = jax.random.uniform(jax.random.PRNGKey(3), (B, 2), minval=-1, maxval=1)
     want = jax.jit(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
