@@ -271,21 +271,47 @@ def test_backbone_sharing_gradient_flow(backbone):
     assert (moved > 0) == (backbone == "shared")
 
 
-def test_td3_target_clipped_double_q_and_cut():
-    hp = small_hp(algorithm="td3", gamma=0.9)
+@pytest.mark.parametrize("noise_clip", [0.3, 1.5])  # noise clip active / action clip active
+def test_td3_target_clipped_double_q_and_cut(noise_clip):
+    hp = small_hp(algorithm="td3", gamma=0.9, target_noise_std=2.0, target_noise_clip=noise_clip)
     state = INIT(jax.random.PRNGKey(0), hp)
     buf = fill(hp, jax.random.PRNGKey(2), 10, 5, 1.0, True)
     batch = replay.sample(buf, jax.random.PRNGKey(3), hp.batch_size, 1)
     key = jax.random.PRNGKey(5)
-    y = agents.td3.td3_target(state.target_params, batch, key, hp)
+    y = jax.jit(agents.td3.td3_target, static_argnums=3)(state.target_params, batch, key, hp)
     tp = state.target_params
     a = common.policy(tp, batch["next_obs"], hp)
-    eps = jnp.clip(0.2 * jax.random.normal(key, a.shape), -0.5, 0.5)
+    eps = jnp.clip(2.0 * jax.random.normal(key, a.shape), -noise_clip, noise_clip)
     h = common.critic_features(tp["critic"], batch["next_obs"], hp)
     q1, q2 = common.q_values(tp["critic"], h, jnp.clip(a + eps, -1, 1), hp)
     ref = batch["reward"] + 0.9 * (1 - batch["terminated"]) * jnp.minimum(q1, q2)
     np.testing.assert_allclose(y, ref, rtol=1e-6, atol=1e-6)
     assert 0 < float(batch["terminated"].mean()) < 1
+
+
+def test_sac_soft_target_and_temperature_step():
+    hp = small_hp(algorithm="sac", gamma=0.9)
+    state = INIT(jax.random.PRNGKey(0), hp)
+    state = state.replace(params={**state.params, "log_alpha": jnp.asarray(-0.5)})
+    buf = fill(hp, jax.random.PRNGKey(2), 10, 5, 1.0, True)
+    batch = replay.sample(buf, jax.random.PRNGKey(3), hp.batch_size, 1)
+    key = jax.random.PRNGKey(5)
+    y = jax.jit(agents.sac.sac_target, static_argnums=4)(state.params, state.target_params, batch, key, hp)
+    mean, log_std = common.policy(state.params, batch["next_obs"], hp)  # online actor
+    u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+    logp = jnp.sum(-0.5 * ((u - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi)
+                   - jnp.log(1 - jnp.tanh(u) ** 2), axis=-1)
+    tc = state.target_params["critic"]
+    q1, q2 = common.q_values(tc, common.critic_features(tc, batch["next_obs"], hp), jnp.tanh(u), hp)
+    soft = jnp.minimum(q1, q2) - jnp.exp(-0.5) * logp
+    ref = batch["reward"] + 0.9 * (1 - batch["terminated"]) * soft
+    np.testing.assert_allclose(y, ref, rtol=1e-4, atol=1e-4)
+    # temperature: the initial policy's entropy is far above the target -2, so alpha falls
+    stepped, m = jax.jit(agents.sac.actor_step, static_argnums=3)(state, batch, key, hp)
+    assert float(m["entropy"]) > -2.0
+    assert float(stepped.params["log_alpha"]) < -0.5
+    np.testing.assert_allclose(float(m["alpha"]), np.exp(float(stepped.params["log_alpha"])), rtol=1e-6)
+    assert "actor" not in stepped.target_params
 
 
 @pytest.mark.parametrize("algorithm", ["tao_td3", "td3", "sac"])
