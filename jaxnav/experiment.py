@@ -1,0 +1,197 @@
+"""The host side of training: chunks of jitted episodes, evaluation, logs, checkpoints, export.
+
+`run(config, out_dir, resume)` is what `train.py` calls. The run folder holds
+`config.json`, `metrics.csv` (one row per seed per evaluation), `train_log.csv` (per chunk,
+per seed), `checkpoint/` (orbax, the full vmapped TrainState) and, at the end, `policy/`
+(actor parameters only, what `eval.py` loads).
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import shutil
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+from flax import serialization
+
+import jaxnav
+from jaxnav import agents, training
+
+
+@dataclasses.dataclass
+class RunConfig:
+    """Everything that defines a run; `hp` holds the agent's hyperparameters."""
+
+    algorithm: str = "tao_td3"
+    seeds: int = 10
+    episodes: int = 10_000  # per seed (paper)
+    env: str = "training"
+    eval_every: int = 100  # episodes between evaluations (paper)
+    eval_episodes: int = 30  # random `training` maps per evaluation (paper)
+    seed: int = 0  # base seed; seed i uses fold_in(PRNGKey(seed), i)
+    hp: dict = dataclasses.field(default_factory=dict)  # HParams overrides
+
+    def validate(self) -> None:
+        if self.algorithm not in agents.ALGORITHMS:
+            raise ValueError(f"algorithm={self.algorithm!r} is unknown; allowed: {', '.join(agents.ALGORITHMS)}")
+        for name in ("seeds", "episodes", "eval_every", "eval_episodes"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        jaxnav.make(self.env)  # raises on an unknown scenario
+        self.hparams()  # raises on bad hyperparameters
+
+    def hparams(self) -> agents.HParams:
+        return agents.HParams(algorithm=self.algorithm, **self.hp)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def seed_keys(config: RunConfig) -> jax.Array:
+    base = jax.random.PRNGKey(config.seed)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(config.seeds))
+
+
+class Run:
+    """Compiled functions for one config, shared by training, resuming and tests."""
+
+    def __init__(self, config: RunConfig):
+        config.validate()
+        self.config = config
+        self.hp = config.hparams()
+        env, params = jaxnav.make(config.env)
+        _, eval_params = jaxnav.make("training")
+        self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
+        self.init = jax.jit(jax.vmap(self.trainer.init))
+        self.chunk = jax.jit(jax.vmap(self.trainer.train_chunk, in_axes=(0, None)), static_argnums=1)
+        self.evaluate = jax.jit(jax.vmap(self.trainer.evaluate))
+
+    def initial_state(self) -> training.TrainState:
+        return self.init(seed_keys(self.config))
+
+    def eval_keys(self, episode: int) -> jax.Array:
+        # Same maps for every seed at a given evaluation, independent of the training keys.
+        key = jax.random.fold_in(jax.random.PRNGKey(10_000 + self.config.seed), episode)
+        return jnp.broadcast_to(key, (self.config.seeds, *key.shape))
+
+    def advance(self, ts: training.TrainState, episodes: int):
+        """Train `episodes` more episodes in chunks of at most eval_every (one compile per size)."""
+        logs = []
+        while episodes > 0:
+            n = min(episodes, self.config.eval_every)
+            ts, log = self.chunk(ts, n)
+            logs.append(log)
+            episodes -= n
+        return ts, logs
+
+
+def _checkpointer() -> ocp.StandardCheckpointer:
+    return ocp.StandardCheckpointer()
+
+
+def save_checkpoint(out_dir: str, ts: training.TrainState) -> None:
+    """Write the checkpoint next to the old one, then swap, so a stop mid-write loses nothing."""
+    path = os.path.abspath(os.path.join(out_dir, "checkpoint"))
+    tmp = path + ".tmp"
+    if os.path.exists(tmp):
+        shutil.rmtree(tmp)
+    ckpt = _checkpointer()
+    ckpt.save(tmp, ts)
+    ckpt.wait_until_finished()
+    if os.path.exists(path):
+        shutil.rmtree(path)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(out_dir: str, like: training.TrainState) -> training.TrainState:
+    path = os.path.abspath(os.path.join(out_dir, "checkpoint"))
+    if not os.path.isdir(path):
+        raise FileNotFoundError(f"--resume: no checkpoint in {out_dir}")
+    return _checkpointer().restore(path, like)
+
+
+def export_policy(out_dir: str, config: RunConfig, ts: training.TrainState) -> str:
+    """Actor parameters of every seed (msgpack) and the config needed to rebuild the networks."""
+    path = os.path.join(out_dir, "policy")
+    os.makedirs(path, exist_ok=True)
+    actor = jax.device_get(ts.agent.params)
+    with open(os.path.join(path, "params.msgpack"), "wb") as f:
+        f.write(serialization.to_bytes(actor))
+    with open(os.path.join(path, "config.json"), "w") as f:
+        json.dump(config.to_json(), f, indent=2)
+    return path
+
+
+def _append_csv(path: str, rows: list[dict]) -> None:
+    new = not os.path.exists(path)
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+
+
+def _check_finite(logs: list[dict], first_episode: int) -> None:
+    """Raise with the first episode and seed whose loss is not finite."""
+    for name in ("critic_loss", "actor_loss"):
+        values = np.concatenate([np.asarray(log[name]) for log in logs], axis=1)  # (seeds, episodes)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            seed, ep = np.argwhere(bad)[0]
+            raise FloatingPointError(f"{name} is not finite at episode {first_episode + ep + 1}, seed {seed}")
+
+
+def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner: Run | None = None) -> training.TrainState:
+    """Train (or resume) into `out_dir`; evaluate every `eval_every` episodes; export at the end."""
+    cfg_path = os.path.join(out_dir, "config.json")
+    if resume:
+        if not os.path.exists(cfg_path):
+            raise FileNotFoundError(f"--resume: {out_dir} has no config.json (not a run folder)")
+        with open(cfg_path) as f:
+            saved = json.load(f)
+        saved_cmp = {k: v for k, v in saved.items() if k != "episodes"}
+        mine = {k: v for k, v in config.to_json().items() if k != "episodes"}
+        if saved_cmp != mine:
+            diff = sorted(k for k in set(saved_cmp) | set(mine) if saved_cmp.get(k) != mine.get(k))
+            raise ValueError(f"--resume: {out_dir} was trained with other settings (differ: {', '.join(diff)})")
+    elif os.path.exists(os.path.join(out_dir, "checkpoint")):
+        raise FileExistsError(f"{out_dir} already holds a run; use --resume or another --out")
+    runner = Run(config) if runner is None else runner
+    ts = runner.initial_state()
+    if resume:
+        ts = load_checkpoint(out_dir, ts)
+    os.makedirs(out_dir, exist_ok=True)
+    with open(cfg_path, "w") as f:
+        json.dump(config.to_json(), f, indent=2)
+
+    done = int(ts.episode[0])
+    log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} -> {out_dir}"
+        + (f" (resuming at episode {done})" if resume else ""))
+    t_start, done_start = time.time(), done
+    while done < config.episodes:
+        n = min(config.eval_every - done % config.eval_every, config.episodes - done)
+        ts, logs = runner.advance(ts, n)
+        _check_finite(logs, done)
+        done += n
+        ev = jax.device_get(runner.evaluate(ts.agent.params, runner.eval_keys(done)))
+        chunk = {k: np.asarray(v) for k, v in logs[-1].items()}
+        _append_csv(os.path.join(out_dir, "metrics.csv"), [
+            {"episode": done, "seed": s, **{k: float(v[s]) for k, v in ev.items()}} for s in range(config.seeds)])
+        _append_csv(os.path.join(out_dir, "train_log.csv"), [
+            {"episode": done, "seed": s, **{k: float(np.mean(v[s])) for k, v in chunk.items()}}
+            for s in range(config.seeds)])
+        save_checkpoint(out_dir, ts)
+        rate = (done - done_start) / (time.time() - t_start)
+        eta = (config.episodes - done) / max(rate, 1e-9)
+        log(f"episode {done:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
+            f"eval goal {ev['goal_rate'].mean():.2f} collision {ev['collision_rate'].mean():.2f} "
+            f"timeout {ev['timeout_rate'].mean():.2f} return {ev['return'].mean():8.1f}", flush=True)
+    export_policy(out_dir, config, ts)
+    return ts

@@ -1,0 +1,146 @@
+"""The training loop: episodes, replay and updates in one jitted program, all seeds under vmap.
+
+    trainer = make_train(hp, env, env_params)
+    ts = jax.vmap(trainer.init)(seed_keys)                       # TrainState per seed
+    ts, log = jax.jit(jax.vmap(trainer.train_chunk, (0, None)), static_argnums=1)(ts, 100)
+    metrics = jax.jit(jax.vmap(trainer.evaluate))(ts.agent.params, eval_keys)
+
+Per seed, the paper's schedule (SPEC §7): run one exploring episode (stopping as soon as it ends,
+not after 300 steps), append it to the replay, then 10 critic and 5 actor updates; repeat.
+`train_chunk` is a `lax.scan` over many such episodes; under `vmap` the step loop of an episode
+runs until every seed's episode has ended.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxnav import agents, replay, tao
+from jaxnav.env import EnvParams, NavEnv
+
+
+@struct.dataclass
+class TrainState:
+    agent: agents.AgentState
+    replay: replay.ReplayState
+    key: jax.Array  # (2,) uint32
+    episode: jax.Array  # () int32, episodes completed
+
+
+class Episode(NamedTuple):
+    """One padded episode. T = max_steps."""
+
+    obs: jax.Array  # (T + 1, obs_dim): o_0 .. o_length (final, pre-reset), then padding
+    actions: jax.Array  # (T, 2)
+    rewards: jax.Array  # (T,)
+    terminated: jax.Array  # (T,) bool, bootstrap cut (goal or collision)
+    length: jax.Array  # () int32 transitions
+    ret: jax.Array  # () episodic return
+    goal: jax.Array  # () bool
+    collision: jax.Array  # () bool
+    path_length: jax.Array  # () m flown
+    speed_sum: jax.Array  # () sum of forward speeds, m/s
+
+
+class Trainer(NamedTuple):
+    init: callable
+    rollout: callable
+    train_episode: callable
+    train_chunk: callable
+    evaluate: callable
+
+
+def make_train(
+    hp: agents.HParams,
+    env: NavEnv,
+    env_params: EnvParams,
+    eval_params: EnvParams | None = None,
+    eval_episodes: int = 30,
+) -> Trainer:
+    """Pure per-seed functions for training `hp` on `env_params` (vmap them over seeds)."""
+    eval_params = env_params if eval_params is None else eval_params
+    T = int(env_params.max_steps)
+    if T != hp.max_episode_steps:
+        raise ValueError(f"env max_steps ({T}) must equal hp.max_episode_steps ({hp.max_episode_steps})")
+    H = hp.history
+
+    def rollout(agent_params, key, params: EnvParams, explore: bool) -> Episode:
+        """One episode from a fresh map, acting on the TAO window; stops when it ends."""
+        k_reset, k_loop = jax.random.split(key)
+        obs0, state = env.reset_env(k_reset, params)
+        ep = Episode(
+            obs=jnp.zeros((T + 1, env.obs_dim)).at[0].set(obs0),
+            actions=jnp.zeros((T, 2)),
+            rewards=jnp.zeros(T),
+            terminated=jnp.zeros(T, bool),
+            length=jnp.int32(0),
+            ret=jnp.float32(0.0),
+            goal=jnp.bool_(False),
+            collision=jnp.bool_(False),
+            path_length=jnp.float32(0.0),
+            speed_sum=jnp.float32(0.0),
+        )
+
+        def cond(carry):
+            _, _, _, _, done = carry
+            return ~done
+
+        def body(carry):
+            ep, state, window, key, _ = carry
+            key, k_act, k_step = jax.random.split(key, 3)
+            action = agents.act(agent_params, window, k_act, explore, hp)
+            obs, new, reward, done, info = env.step_env(k_step, state, action, params)
+            t = ep.length
+            ep = ep._replace(
+                obs=ep.obs.at[t + 1].set(obs),
+                actions=ep.actions.at[t].set(action),
+                rewards=ep.rewards.at[t].set(reward),
+                terminated=ep.terminated.at[t].set(info["terminated"]),
+                length=t + 1,
+                ret=ep.ret + reward,
+                goal=info["goal"],
+                collision=info["collision"],
+                path_length=ep.path_length + jnp.linalg.norm(new.pos - state.pos),
+                speed_sum=ep.speed_sum + 0.5 * (jnp.clip(action[0], -1, 1) + 1.0) * params.max_speed,
+            )
+            return ep, new, tao.push_window(window, obs), key, done
+
+        carry = (ep, state, tao.init_window(obs0, H), k_loop, jnp.bool_(False))
+        return jax.lax.while_loop(cond, body, carry)[0]
+
+    def init(key) -> TrainState:
+        k_agent, k_train = jax.random.split(key)
+        return TrainState(
+            agent=agents.init(k_agent, hp),
+            replay=agents.init_replay(hp),
+            key=k_train,
+            episode=jnp.int32(0),
+        )
+
+    def train_episode(ts: TrainState, _=None):
+        key, k_roll, k_update = jax.random.split(ts.key, 3)
+        ep = rollout(ts.agent.params, k_roll, env_params, True)
+        buf = replay.add_episode(ts.replay, ep.obs, ep.actions, ep.rewards, ep.terminated, ep.length)
+        agent, losses = agents.maybe_update(ts.agent, buf, k_update, hp)
+        log = {"return": ep.ret, "length": ep.length, "goal": ep.goal, "collision": ep.collision, **losses}
+        return TrainState(agent=agent, replay=buf, key=key, episode=ts.episode + 1), log
+
+    def train_chunk(ts: TrainState, num_episodes: int):
+        """`num_episodes` (static) episodes with their updates -> ts, per-episode log (num_episodes,)."""
+        return jax.lax.scan(train_episode, ts, None, length=num_episodes)
+
+    def evaluate(agent_params, key) -> dict:
+        """Deterministic policy on `eval_episodes` random maps -> goal/collision/timeout rates, return."""
+        eps = jax.vmap(lambda k: rollout(agent_params, k, eval_params, False))(jax.random.split(key, eval_episodes))
+        timeout = ~eps.goal & ~eps.collision
+        return {
+            "goal_rate": eps.goal.mean(),
+            "collision_rate": eps.collision.mean(),
+            "timeout_rate": timeout.mean(),
+            "return": eps.ret.mean(),
+        }
+
+    return Trainer(init, rollout, train_episode, train_chunk, evaluate)

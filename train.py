@@ -1,0 +1,69 @@
+"""Train TAO-TD3, TD3 or SAC, all seeds at once:  python train.py --seeds 10
+
+Every hyperparameter is a flag with the paper's value as its default (see --help).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+
+from jaxnav import agents
+from jaxnav.experiment import RunConfig, run
+
+_DEFAULT_HP = agents.HParams()
+_SKIP = {"algorithm", "obs_dim", "action_dim"}
+
+
+def _parse_tuple(text: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in text.replace(",", " ").split())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"], help="algorithm")
+    p.add_argument("--seeds", type=int, default=10, help="seeds trained together under vmap (paper: 10)")
+    p.add_argument("--episodes", type=int, default=10_000, help="episodes per seed (paper: 10,000)")
+    p.add_argument("--env", default="training", help="training scenario (Table I)")
+    p.add_argument("--out", default=None, help="run folder (default results/runs/ALGO-TIMESTAMP)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    p.add_argument("--eval-every", type=int, default=100, help="episodes between evaluations (paper: 100)")
+    p.add_argument("--eval-episodes", type=int, default=30, help="maps per evaluation (paper: 30)")
+    p.add_argument("--seed", type=int, default=0, help="base PRNG seed")
+    hp = p.add_argument_group("hyperparameters (defaults: the paper's Table III / SPEC §7)")
+    for field in dataclasses.fields(agents.HParams):
+        if field.name in _SKIP:
+            continue
+        default = getattr(_DEFAULT_HP, field.name)
+        kind = _parse_tuple if isinstance(default, tuple) else (float if default is None or isinstance(default, float) else type(default))
+        hp.add_argument("--" + field.name.replace("_", "-"), type=kind, default=None, dest="hp_" + field.name, metavar=field.name.upper(),
+                        help=f"(default {default})")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    overrides = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
+    algos = list(agents.ALGORITHMS) if args.algo == "all" else [args.algo]
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for algo in algos:
+        if args.out is None:
+            out = os.path.join("results", "runs", f"{algo}-{stamp}")
+        else:
+            out = args.out if len(algos) == 1 else os.path.join(args.out, algo)
+        config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
+                           eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
+                           hp=overrides)
+        try:
+            run(config, out, resume=args.resume)
+        except (ValueError, FileNotFoundError, FileExistsError, FloatingPointError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        print(f"policies exported to {os.path.join(out, 'policy')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
