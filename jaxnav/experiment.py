@@ -157,7 +157,7 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         with open(cfg_path) as f:
             saved = json.load(f)
         saved_cmp = {k: v for k, v in saved.items() if k != "episodes"}
-        mine = {k: v for k, v in config.to_json().items() if k != "episodes"}
+        mine = {k: v for k, v in json.loads(json.dumps(config.to_json())).items() if k != "episodes"}
         if saved_cmp != mine:
             diff = sorted(k for k in set(saved_cmp) | set(mine) if saved_cmp.get(k) != mine.get(k))
             raise ValueError(f"--resume: {out_dir} was trained with other settings (differ: {', '.join(diff)})")

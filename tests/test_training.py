@@ -1,0 +1,77 @@
+"""Training loop: vmapped seeds equal single seeds, interrupted runs resume exactly, sane short runs."""
+import os
+
+import jax
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import agents, training
+from jaxnav.experiment import Run, RunConfig, run
+
+TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4, batch_size=16,
+            replay_capacity=2000)
+
+
+def tiny_trainer(algo):
+    env, params = jaxnav.make("training", max_steps=60)
+    hp = agents.HParams(algorithm=algo, max_episode_steps=60, **TINY)
+    return training.make_train(hp, env, params, eval_episodes=4)
+
+
+@pytest.mark.parametrize("algo", agents.ALGORITHMS)
+def test_short_vmapped_runs_are_finite_sane_and_equal_single_seeds(algo):
+    tr = tiny_trainer(algo)
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    ts, log = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)(jax.vmap(tr.init)(keys), 4)
+    for name, value in log.items():
+        assert np.all(np.isfinite(np.asarray(value, float))), name
+    lengths = np.asarray(log["length"])
+    assert np.all((lengths >= 1) & (lengths <= 60)) and int(ts.episode[0]) == 4
+    assert np.any(np.asarray(log["critic_loss"]) != 0)  # updates ran
+    ev = jax.jit(jax.vmap(tr.evaluate))(ts.agent.params, jax.random.split(jax.random.PRNGKey(2), 3))
+    np.testing.assert_allclose(ev["goal_rate"] + ev["collision_rate"] + ev["timeout_rate"], 1.0, atol=1e-6)
+    if algo == "tao_td3":  # the seed axis changes nothing: seed 1 trained alone gives the same
+        ts_1, log_1 = jax.jit(tr.train_chunk, static_argnums=1)(tr.init(keys[1]), 4)
+        np.testing.assert_array_equal(lengths[1], log_1["length"])
+        jax.tree.map(lambda b, s: np.testing.assert_allclose(b[1], s, rtol=1e-4, atol=1e-5),
+                     ts.agent.params, ts_1.agent.params)
+
+
+def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
+    config = RunConfig(algorithm="td3", seeds=2, episodes=4, eval_every=2, eval_episodes=2, hp=TINY)
+    runner = Run(config)
+    quiet = lambda *a, **k: None
+    full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
+    half = RunConfig(**{**config.to_json(), "episodes": 2})
+    run(half, str(tmp_path / "split"), log=quiet, runner=runner)
+    resumed = run(config, str(tmp_path / "split"), resume=True, log=quiet, runner=runner)
+    jax.tree.map(np.testing.assert_array_equal, full.agent.params, resumed.agent.params)
+    jax.tree.map(np.testing.assert_array_equal, full.replay, resumed.replay)
+    rows = open(tmp_path / "split" / "metrics.csv").read().splitlines()
+    assert rows == open(tmp_path / "full" / "metrics.csv").read().splitlines()
+    assert os.path.exists(tmp_path / "split" / "policy" / "params.msgpack")
+
+
+def test_bad_run_settings_fail_clearly(tmp_path):
+    with pytest.raises(ValueError, match="algorithm"):
+        RunConfig(algorithm="ppo").validate()
+    with pytest.raises(ValueError, match="episodes"):
+        RunConfig(episodes=0).validate()
+    with pytest.raises(ValueError, match="unknown scenario"):
+        RunConfig(env="moon").validate()
+    with pytest.raises(ValueError, match="batch_size"):
+        RunConfig(hp={"batch_size": 100, "replay_capacity": 50}).validate()
+    with pytest.raises(FileNotFoundError, match="resume"):
+        run(RunConfig(), str(tmp_path / "nothing"), resume=True)
+
+
+def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
+    import train
+
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "config.json").write_text('{"algorithm": "sac"}')
+    assert train.main(["--out", str(out), "--resume", "--seeds", "1"]) == 2
+    assert (out / "config.json").read_text() == '{"algorithm": "sac"}'
+    assert train.main(["--out", str(tmp_path / "h"), "--history", "0"]) == 2
