@@ -1,0 +1,89 @@
+"""Training throughput: time per episode (rollout and updates separately) for all seeds at once.
+
+    python bench/train_throughput.py                    # 10 seeds, all three algorithms
+    python bench/train_throughput.py --algos tao_td3 --seeds 10
+
+For each algorithm: the median time of one vmapped exploring episode (rollout, stopping when every
+seed's episode has ended), of one episode's updates (10 critic + 5 actor, all seeds), the
+projected wall-clock of the 10,000-episode run, and the FLOP/s of the compiled update (XLA's cost
+analysis) against a float32 matmul peak measured in the same process.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import jaxnav  # noqa: E402
+from jaxnav import agents, replay, training  # noqa: E402
+
+
+def median_time(fn, *args, repeats):
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def matmul_peak(repeats: int) -> float:
+    n = 2048
+    a = jax.random.normal(jax.random.PRNGKey(0), (n, n))
+    f = jax.jit(lambda a: a @ a)
+    return 2 * n**3 / median_time(f, a, repeats=repeats)
+
+
+def flops_of(compiled) -> float:
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+    return float(cost.get("flops", float("nan")))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS))
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=10_000, help="for the projection")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--warm-episodes", type=int, default=20, help="episodes run first to fill the replay")
+    args = parser.parse_args()
+
+    env, params = jaxnav.make("training")
+    peak = matmul_peak(args.repeats)
+    print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
+          f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s; {args.seeds} seeds")
+    print(f"{'algo':>8} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
+          f"{'update GFLOP/s':>15} {'% of peak':>9}")
+    for algo in args.algos:
+        hp = agents.HParams(algorithm=algo)
+        tr = training.make_train(hp, env, params)
+        ts = jax.vmap(tr.init)(jax.random.split(jax.random.PRNGKey(0), args.seeds))
+        chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)
+        ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
+        keys = jax.random.split(jax.random.PRNGKey(1), args.seeds)
+
+        roll = jax.jit(jax.vmap(lambda p, k: tr.rollout(p, k, params, True)))
+        t_roll = median_time(roll, ts.agent.params, keys, repeats=args.repeats)
+        steps = float(jnp.max(roll(ts.agent.params, keys).length))
+
+        upd = jax.jit(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)))
+        t_upd = median_time(upd, ts.agent, ts.replay, keys, repeats=args.repeats)
+        flops = flops_of(upd.lower(ts.agent, ts.replay, keys).compile())
+        projected = (t_roll + t_upd) * args.episodes / 60
+        print(f"{algo:>8} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
+              f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
+    mem = replay.replay_nbytes(n_seeds=10)
+    print(f"# replay memory, 10 TAO-TD3 seeds at capacity: {mem}")
+
+
+if __name__ == "__main__":
+    main()
