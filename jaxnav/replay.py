@@ -32,7 +32,11 @@ newest ``n`` ones (both conditions are monotone in age), so sampling draws ages 
 mean episode length >= ~4). With shorter episodes the buffer degrades gracefully: fewer
 transitions are valid, but every sample is still exact.
 
-Memory (float32 obs, ``capacity=50_000``, ``obs_dim=23``, ``H=20``): see ``replay_nbytes``.
+Memory at full capacity (``replay_nbytes``; float32, ``capacity=50_000``, ``obs_dim=23``,
+``action_dim=2``, ``H=20``, ten seeds): this layout 68.0 MB (62,500 slots x 92 B + 50,000 x
+21 B per seed) vs 1,846.5 MB for the naive buffer with both windows (3,693 B per transition):
+27.2x smaller. Even ``extra_slots = capacity + H - 1`` (exact for any episode lengths, down to
+one step each) would be 102.5 MB, 18.0x smaller.
 
 All functions are pure on the ``ReplayState`` pytree, jit and vmap over seeds. Absolute
 counters are int32 (fine up to 2**31 stored slots).

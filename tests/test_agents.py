@@ -1,6 +1,6 @@
 """TD3 / TAO-TD3 / SAC: settings, known-value and memory probes, vmap over seeds."""
 
-import dataclasses
+import functools
 import math
 
 import jax
@@ -11,7 +11,12 @@ import pytest
 from jaxnav import agents, replay, tao
 from jaxnav.agents import common
 
+# module-level jitted entry points: tests with equal HParams share compilations
 INIT = jax.jit(agents.init, static_argnums=1)
+UPDATE = jax.jit(agents.update, static_argnums=3)
+ACTOR_STEP = jax.jit(agents.td3.actor_step, static_argnums=3)
+CRITIC_STEP = jax.jit(agents.td3.critic_step, static_argnums=3)
+POLICY = jax.jit(common.policy, static_argnums=2)
 SMALL = dict(feature_sizes=(16, 16), lstm_size=16, head_sizes=(32, 32))
 
 
@@ -24,17 +29,24 @@ def small_hp(**kw):
 def fill(hp, key, n_episodes, length, reward, terminated):
     """Buffer of ``n_episodes`` random episodes of constant reward; ``terminated`` on the
     last step or never (truncation)."""
+    sizes = (hp.replay_capacity, hp.obs_dim, hp.action_dim, hp.replay_extra_slots)
+    return _fill(sizes, key, n_episodes, length, reward, terminated)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 2, 3, 4, 5))
+def _fill(sizes, key, n_episodes, length, reward, terminated):
+    capacity, obs_dim, action_dim, extra = sizes
 
     def body(buf, k):
         ko, ka = jax.random.split(k)
-        obs = jax.random.uniform(ko, (length + 1, hp.obs_dim))
-        act = jax.random.uniform(ka, (length, hp.action_dim), minval=-1, maxval=1)
+        obs = jax.random.uniform(ko, (length + 1, obs_dim))
+        act = jax.random.uniform(ka, (length, action_dim), minval=-1, maxval=1)
         term = (jnp.arange(length) == length - 1) & terminated
         buf = replay.add_episode(buf, obs, act, jnp.full((length,), reward), term, length)
         return buf, None
 
-    buf, _ = jax.lax.scan(body, agents.init_replay(hp), jax.random.split(key, n_episodes))
-    return buf
+    buf0 = replay.init(capacity, obs_dim, action_dim, extra)
+    return jax.lax.scan(body, buf0, jax.random.split(key, n_episodes))[0]
 
 
 def train_on_buffer(hp, buf, key, n_updates):
@@ -203,19 +215,23 @@ def _tree_close(a, b, tol=1e-6):
 
 @pytest.mark.parametrize("algorithm", ["tao_td3", "sac"])
 def test_vmap_over_seeds_equals_single_seeds(algorithm):
+    with jax.default_matmul_precision("highest"):  # no TF32 on GPUs
+        _vmap_equals_single(algorithm)
+
+
+def _vmap_equals_single(algorithm):
     hp = small_hp(algorithm=algorithm)
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
     states = jax.jit(jax.vmap(agents.init, in_axes=(0, None)), static_argnums=1)(keys, hp)
     bufs = jax.vmap(lambda k: fill(hp, k, 12, 7, 1.0, True))(keys)
     upd_keys = jax.random.split(jax.random.PRNGKey(1), 3)
-    upd = jax.jit(agents.update, static_argnums=3)
     v_states, v_metrics = jax.jit(jax.vmap(agents.update, in_axes=(0, 0, 0, None)), static_argnums=3)(
         states, bufs, upd_keys, hp)
     for i in range(3):
         take = lambda t: jax.tree_util.tree_map(lambda x: x[i], t)
         single = INIT(keys[i], hp)
         _tree_close(take(states), single, 0)
-        s_state, s_metrics = upd(single, take(bufs), upd_keys[i], hp)
+        s_state, s_metrics = UPDATE(single, take(bufs), upd_keys[i], hp)
         _tree_close(take(v_states), s_state)
         _tree_close(take(v_metrics), s_metrics)
     # the seeds really differ
@@ -223,7 +239,7 @@ def test_vmap_over_seeds_equals_single_seeds(algorithm):
 
 
 def test_update_schedule_soft_update_and_gating():
-    hp = small_hp(algorithm="tao_td3", tau=0.1)
+    hp = small_hp(algorithm="tao_td3")
     state = INIT(jax.random.PRNGKey(0), hp)
     empty = agents.init_replay(hp)
     buf = fill(hp, jax.random.PRNGKey(2), 10, 5, 1.0, True)
@@ -238,9 +254,10 @@ def test_update_schedule_soft_update_and_gating():
     assert all(np.isfinite(float(v)) and float(v) != 0.0 for v in m.values())
     # each actor step moves every target by tau towards the online nets
     batch = replay.sample(buf, jax.random.PRNGKey(3), hp.batch_size, hp.history)
-    stepped, _ = jax.jit(agents.td3.actor_step, static_argnums=3)(new, batch, jax.random.PRNGKey(4), hp)
+    stepped, _ = ACTOR_STEP(new, batch, jax.random.PRNGKey(4), hp)
+    tau = hp.tau
     expect = jax.tree_util.tree_map(
-        lambda t, o: 0.9 * t + 0.1 * o, new.target_params,
+        lambda t, o: (1 - tau) * t + tau * o, new.target_params,
         {"critic": stepped.params["critic"], "actor": stepped.params["actor"]})
     _tree_close(stepped.target_params, expect, 1e-6)
     assert not np.allclose(jax.tree_util.tree_leaves(stepped.target_params)[0],
@@ -254,20 +271,18 @@ def test_backbone_sharing_gradient_flow(backbone):
     assert ("backbone" in state.params["actor"]) == (backbone == "separate")
     buf = fill(hp, jax.random.PRNGKey(2), 10, 5, 1.0, True)
     batch = replay.sample(buf, jax.random.PRNGKey(3), hp.batch_size, hp.history)
-    after_actor, _ = jax.jit(agents.td3.actor_step, static_argnums=3)(
-        state, batch, jax.random.PRNGKey(4), hp)
+    after_actor, _ = ACTOR_STEP(state, batch, jax.random.PRNGKey(4), hp)
     _tree_close(after_actor.params["critic"], state.params["critic"], 0)  # actor loss: no critic grads
     if backbone == "separate":
         moved = jax.tree_util.tree_map(lambda a, b: float(jnp.max(jnp.abs(a - b))),
                                        after_actor.params["actor"]["backbone"],
                                        state.params["actor"]["backbone"])
         assert max(jax.tree_util.tree_leaves(moved)) > 0
-    after_critic, _ = jax.jit(agents.td3.critic_step, static_argnums=3)(
-        state, batch, jax.random.PRNGKey(4), hp)
+    after_critic, _ = CRITIC_STEP(state, batch, jax.random.PRNGKey(4), hp)
     _tree_close(after_critic.params["actor"], state.params["actor"], 0)
     # shared: the critic step changes the backbone the actor reads
-    moved = float(jnp.max(jnp.abs(agents.common.policy(after_critic.params, batch["obs"], hp)
-                                  - agents.common.policy(state.params, batch["obs"], hp))))
+    moved = float(jnp.max(jnp.abs(POLICY(after_critic.params, batch["obs"], hp)
+                                  - POLICY(state.params, batch["obs"], hp))))
     assert (moved > 0) == (backbone == "shared")
 
 

@@ -74,34 +74,28 @@ def update(
     hist = hp.replay_history
     n_valid = replay.num_valid(replay_state, hist)
 
-    def critic(state, key):
+    def critic(carry, key):
+        state, _ = carry
         k_batch, k_step = jax.random.split(key)
         batch = replay.sample(replay_state, k_batch, hp.batch_size, hist, n_valid)
         state, metrics = algo.critic_step(state, batch, k_step, hp)
-        return state, (metrics, batch)
+        return (state, batch), metrics
+
+    # The last critic batch of each round is carried out of the scan for the actor step, so
+    # the compiled graph holds a single critic step and a single actor step.
+    batch_shapes = jax.eval_shape(
+        lambda: replay.sample(replay_state, key, hp.batch_size, hist, n_valid))
+    no_batch = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), batch_shapes)
 
     def round_(state, key):
-        keys = jax.random.split(key, hp.policy_delay + 1)
-        metrics = []
-        if hp.policy_delay > 1:  # critic-only steps, metrics stacked (policy_delay - 1,)
-            state, m = _scan_critic(critic, state, keys[: hp.policy_delay - 1])
-            metrics.append(m)
-        state, (m_last, batch) = critic(state, keys[hp.policy_delay - 1])
-        metrics.append(jax.tree_util.tree_map(lambda x: x[None], m_last))
-        critic_m = jax.tree_util.tree_map(lambda *xs: jnp.mean(jnp.concatenate(xs)), *metrics)
-        state, actor_m = algo.actor_step(state, batch, keys[-1], hp)
-        return state, {**critic_m, **actor_m}
+        k_critic, k_actor = jax.random.split(key)
+        (state, batch), critic_m = jax.lax.scan(
+            critic, (state, no_batch), jax.random.split(k_critic, hp.policy_delay))
+        state, actor_m = algo.actor_step(state, batch, k_actor, hp)
+        return state, {**jax.tree_util.tree_map(jnp.mean, critic_m), **actor_m}
 
     state, metrics = jax.lax.scan(round_, state, jax.random.split(key, hp.actor_updates))
     return state, jax.tree_util.tree_map(jnp.mean, metrics)
-
-
-def _scan_critic(critic, state, keys):
-    def body(s, k):
-        s, (m, _) = critic(s, k)
-        return s, m
-
-    return jax.lax.scan(body, state, keys)
 
 
 def empty_metrics(hp: HParams) -> dict:
