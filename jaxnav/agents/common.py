@@ -292,6 +292,25 @@ def soft_update(target, online, tau: float):
     return jax.tree_util.tree_map(lambda t, o: tau * o + (1.0 - tau) * t, target, online)
 
 
+def critic_regression_step(state, batch: dict, y: jax.Array, hp: HParams):
+    """One gradient step of both critics towards the fixed target ``y`` (B,) (eq. 8's loss,
+    summed over the twins); shared by TD3/TAO-TD3 and SAC, which differ only in ``y``."""
+
+    def loss_fn(critic_params):
+        h = critic_features(critic_params, batch["obs"], hp)
+        q1, q2 = q_values(critic_params, h, batch["action"], hp)
+        return jnp.mean((q1 - y) ** 2) + jnp.mean((q2 - y) ** 2), q1
+
+    (loss, q1), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params["critic"])
+    critic, opt = apply_grads(critic_tx(hp), grads, state.critic_opt_state, state.params["critic"])
+    state = state.replace(
+        params={**state.params, "critic": critic},
+        critic_opt_state=opt,
+        critic_steps=state.critic_steps + 1,
+    )
+    return state, {"critic_loss": loss, "q_mean": jnp.mean(q1), "target_mean": jnp.mean(y)}
+
+
 def init_state(key: jax.Array, hp: HParams) -> AgentState:
     params = init_params(key, hp)
     target = {"critic": params["critic"]}

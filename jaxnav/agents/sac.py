@@ -45,22 +45,7 @@ def critic_step(
 ) -> Tuple[AgentState, dict]:
     """One critic gradient step."""
     y = sac_target(state.params, state.target_params, batch, key, hp)
-
-    def loss_fn(critic_params):
-        h = common.critic_features(critic_params, batch["obs"], hp)
-        q1, q2 = common.q_values(critic_params, h, batch["action"], hp)
-        return jnp.mean((q1 - y) ** 2) + jnp.mean((q2 - y) ** 2), q1
-
-    (loss, q1), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params["critic"])
-    critic, opt = common.apply_grads(
-        common.critic_tx(hp), grads, state.critic_opt_state, state.params["critic"]
-    )
-    state = state.replace(
-        params={**state.params, "critic": critic},
-        critic_opt_state=opt,
-        critic_steps=state.critic_steps + 1,
-    )
-    return state, {"critic_loss": loss, "q_mean": jnp.mean(q1), "target_mean": jnp.mean(y)}
+    return common.critic_regression_step(state, batch, y, hp)
 
 
 def actor_step(
