@@ -214,9 +214,11 @@ class NavEnv:
         centres, velocity = self._move_obstacles(key_walk, state, params)
         new = state.replace(pos=pos, yaw=yaw, centres=centres, velocity=velocity, time=state.time + 1)
 
-        collision = self._collides(state.pos, new, params)
+        # One set of edges serves the swept collision test and the sensor (walls are the last 4).
+        edges = self.obstacle_segments(new, params)
+        collision = self._collides(state.pos, new, params, edges)
         goal = ~collision & (jnp.linalg.norm(pos - state.goal) <= params.goal_radius)
-        obs, nearest = self._observe(key_noise, new, params)
+        obs, nearest = self._observe(key_noise, new, params, edges)
         shaping = (
             params.alpha * v
             - params.beta * jnp.abs(w)
@@ -245,7 +247,7 @@ class NavEnv:
         vel = jnp.where(state.dynamic[:, None], vel, 0.0)
         return state.centres + params.dt * vel, vel
 
-    def _collides(self, prev_pos, state: EnvState, params: EnvParams) -> jax.Array:
+    def _collides(self, prev_pos, state: EnvState, params: EnvParams, edges) -> jax.Array:
         """Disk out of the map, disk touching an obstacle, inside one, or the step's segment
         crossing an edge (a fast step must not tunnel through a thin spike)."""
         p, r = state.pos, params.uav_radius
@@ -253,7 +255,7 @@ class NavEnv:
         verts = state.centres[:, None, :] + state.shapes
         dist, inside = jax.vmap(geometry.polygon_clearance, in_axes=(None, 0))(p[None], verts)
         touch = jnp.any(state.active & ((dist[:, 0] <= r) | inside[:, 0]))
-        segs, mask = self.obstacle_segments(state, params, walls=False)
+        segs, mask = edges[0][:-4], edges[1][:-4]  # the walls are handled by `out`
         swept = jnp.any(mask & geometry.segments_cross(prev_pos, p, segs))
         return out | touch | swept
 
@@ -263,23 +265,24 @@ class NavEnv:
         frac = jnp.linspace(-1.0, 1.0, self.num_beams)
         return state.yaw + params.fov_half_angle * frac
 
-    def obstacle_segments(self, state: EnvState, params: EnvParams, walls: bool = True):
-        """Every edge the sensor sees -> segments (E, 2, 2), mask (E,), E = M·V (+ 4 walls)."""
+    def obstacle_segments(self, state: EnvState, params: EnvParams):
+        """Every edge the sensor sees -> segments (E, 2, 2), mask (E,), E = M·V + 4; the last
+        four are the map walls."""
         verts = state.centres[:, None, :] + state.shapes
         segs, mask = jax.vmap(geometry.polygon_edges)(verts, state.num_vertices)
         segs = segs.reshape(-1, 2, 2)
         mask = (mask & state.active[:, None]).reshape(-1)
-        if walls:
-            L = params.map_size
-            corners = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L
-            wall_segs = jnp.stack([corners, jnp.roll(corners, -1, axis=0)], axis=1)
-            segs = jnp.concatenate([segs, wall_segs], axis=0)
-            mask = jnp.concatenate([mask, jnp.ones(4, bool)])
+        L = params.map_size
+        corners = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L
+        wall_segs = jnp.stack([corners, jnp.roll(corners, -1, axis=0)], axis=1)
+        segs = jnp.concatenate([segs, wall_segs], axis=0)
+        mask = jnp.concatenate([mask, jnp.ones(4, bool)])
         return segs, mask
 
-    def scan(self, key, state: EnvState, params: EnvParams) -> jax.Array:
-        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,)."""
-        segs, mask = self.obstacle_segments(state, params)
+    def scan(self, key, state: EnvState, params: EnvParams, edges=None) -> jax.Array:
+        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,).
+        `edges` is `obstacle_segments(state, params)` when the caller already has it."""
+        segs, mask = self.obstacle_segments(state, params) if edges is None else edges
         # Cast in the UAV's frame: the beams' relative angles do not depend on the state, so their
         # sines and cosines are computed once per batch instead of 2N times per environment.
         c, s = jnp.cos(state.yaw), jnp.sin(state.yaw)
@@ -291,9 +294,9 @@ class NavEnv:
         noise = params.sensor_noise * jax.random.normal(key, dist.shape)
         return jnp.clip(dist + jnp.where(hit, noise, 0.0), 0.0, params.max_range)
 
-    def _observe(self, key, state: EnvState, params: EnvParams):
+    def _observe(self, key, state: EnvState, params: EnvParams, edges=None):
         """-> observation (obs_dim,), nearest group reading in metres ()."""
-        groups = self.scan(key, state, params).reshape(self.beam_groups, -1).min(axis=1)
+        groups = self.scan(key, state, params, edges).reshape(self.beam_groups, -1).min(axis=1)
         delta = state.goal - state.pos
         psi = jnp.arctan2(delta[1], delta[0]) - state.yaw
         head = jnp.stack([

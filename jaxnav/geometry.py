@@ -71,18 +71,6 @@ def star_polygon(
     return verts * scale
 
 
-def point_segment_distance(point: jax.Array, segments: jax.Array) -> jax.Array:
-    """Euclidean distance from a point (2,) to each segment (E, 2, 2) -> (E,). Safe for
-    zero-length segments."""
-    a, b = segments[:, 0], segments[:, 1]
-    ab = b - a
-    ap = point - a
-    len2 = jnp.sum(ab * ab, axis=-1)
-    t = jnp.clip(jnp.sum(ap * ab, axis=-1) / jnp.where(len2 > 0, len2, 1.0), 0.0, 1.0)
-    diff = ap - t[:, None] * ab
-    return jnp.sqrt(jnp.sum(diff * diff, axis=-1))
-
-
 def polygon_clearance(points: jax.Array, vertices: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Distance from each point to a padded polygon's boundary, and whether it is inside.
 

@@ -41,8 +41,7 @@ class Episode(NamedTuple):
     ret: jax.Array  # () episodic return
     goal: jax.Array  # () bool
     collision: jax.Array  # () bool
-    path_length: jax.Array  # () m flown
-    speed_sum: jax.Array  # () sum of forward speeds, m/s
+    path_length: jax.Array  # () m flown; the mean forward speed is path_length / (length · ΔT)
 
 
 class Trainer(NamedTuple):
@@ -81,7 +80,6 @@ def make_train(
             goal=jnp.bool_(False),
             collision=jnp.bool_(False),
             path_length=jnp.float32(0.0),
-            speed_sum=jnp.float32(0.0),
         )
 
         def cond(carry):
@@ -104,7 +102,6 @@ def make_train(
                 goal=info["goal"],
                 collision=info["collision"],
                 path_length=ep.path_length + jnp.linalg.norm(new.pos - state.pos),
-                speed_sum=ep.speed_sum + 0.5 * (jnp.clip(action[0], -1, 1) + 1.0) * params.max_speed,
             )
             return ep, new, tao.push_window(window, obs), key, done
 
