@@ -15,6 +15,8 @@ from jaxnav.experiment import RunConfig, run
 
 _DEFAULT_HP = agents.HParams()
 _SKIP = {"algorithm", "obs_dim", "action_dim"}
+# Settings whose default is None, so their type cannot be read off the default.
+_FLAG_TYPES = {"replay_extra_slots": int, "target_entropy": float}
 
 
 def _parse_tuple(text: str) -> tuple[int, ...]:
@@ -37,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
         if field.name in _SKIP:
             continue
         default = getattr(_DEFAULT_HP, field.name)
-        kind = _parse_tuple if isinstance(default, tuple) else (float if default is None or isinstance(default, float) else type(default))
+        kind = _FLAG_TYPES.get(field.name) or (_parse_tuple if isinstance(default, tuple) else type(default))
         hp.add_argument("--" + field.name.replace("_", "-"), type=kind, default=None, dest="hp_" + field.name, metavar=field.name.upper(),
                         help=f"(default {default})")
     return p

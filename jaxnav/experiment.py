@@ -81,40 +81,47 @@ class Run:
         key = jax.random.fold_in(jax.random.PRNGKey(10_000 + self.config.seed), episode)
         return jnp.broadcast_to(key, (self.config.seeds, *key.shape))
 
-    def advance(self, ts: training.TrainState, episodes: int):
-        """Train `episodes` more episodes in chunks of at most eval_every (one compile per size)."""
-        logs = []
-        while episodes > 0:
-            n = min(episodes, self.config.eval_every)
-            ts, log = self.chunk(ts, n)
-            logs.append(log)
-            episodes -= n
-        return ts, logs
-
-
-def _checkpointer() -> ocp.StandardCheckpointer:
-    return ocp.StandardCheckpointer()
-
 
 def save_checkpoint(out_dir: str, ts: training.TrainState) -> None:
-    """Write the checkpoint next to the old one, then swap, so a stop mid-write loses nothing."""
+    """Write the new checkpoint beside the old one and swap by renames, so that a stop at any
+    moment leaves one complete checkpoint (`checkpoint/` or, mid-swap, `checkpoint.old/`)."""
     path = os.path.abspath(os.path.join(out_dir, "checkpoint"))
-    tmp = path + ".tmp"
+    tmp, old = path + ".tmp", path + ".old"
     if os.path.exists(tmp):
         shutil.rmtree(tmp)
-    ckpt = _checkpointer()
+    ckpt = ocp.StandardCheckpointer()
     ckpt.save(tmp, ts)
     ckpt.wait_until_finished()
     if os.path.exists(path):
-        shutil.rmtree(path)
-    os.replace(tmp, path)
+        if os.path.exists(old):
+            shutil.rmtree(old)
+        os.rename(path, old)
+    os.rename(tmp, path)
+    if os.path.exists(old):
+        shutil.rmtree(old)
 
 
 def load_checkpoint(out_dir: str, like: training.TrainState) -> training.TrainState:
     path = os.path.abspath(os.path.join(out_dir, "checkpoint"))
+    if not os.path.isdir(path) and os.path.isdir(path + ".old"):
+        path = path + ".old"  # stopped between the two renames of save_checkpoint
     if not os.path.isdir(path):
         raise FileNotFoundError(f"--resume: no checkpoint in {out_dir}")
-    return _checkpointer().restore(path, like)
+    return ocp.StandardCheckpointer().restore(path, like)
+
+
+def _drop_rows_after(path: str, episode: int) -> None:
+    """Forget CSV rows logged after the checkpoint (a stop between logging and saving)."""
+    if not os.path.exists(path):
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    kept = [r for r in rows if int(r["episode"]) <= episode]
+    if len(kept) != len(rows):
+        with open(path, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(kept)
 
 
 def export_policy(out_dir: str, config: RunConfig, ts: training.TrainState) -> str:
@@ -138,10 +145,10 @@ def _append_csv(path: str, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def _check_finite(logs: list[dict], first_episode: int) -> None:
+def _check_finite(log: dict, first_episode: int) -> None:
     """Raise with the first episode and seed whose loss is not finite."""
     for name in ("critic_loss", "actor_loss"):
-        values = np.concatenate([np.asarray(log[name]) for log in logs], axis=1)  # (seeds, episodes)
+        values = np.asarray(log[name])  # (seeds, episodes)
         bad = ~np.isfinite(values)
         if bad.any():
             seed, ep = np.argwhere(bad)[0]
@@ -167,6 +174,8 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     ts = runner.initial_state()
     if resume:
         ts = load_checkpoint(out_dir, ts)
+        for name in ("metrics.csv", "train_log.csv"):
+            _drop_rows_after(os.path.join(out_dir, name), int(ts.episode[0]))
     os.makedirs(out_dir, exist_ok=True)
     with open(cfg_path, "w") as f:
         json.dump(config.to_json(), f, indent=2)
@@ -177,11 +186,12 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     t_start, done_start = time.time(), done
     while done < config.episodes:
         n = min(config.eval_every - done % config.eval_every, config.episodes - done)
-        ts, logs = runner.advance(ts, n)
-        _check_finite(logs, done)
+        # One compiled program per chunk size: eval_every, plus the remainders of odd totals.
+        ts, chunk = runner.chunk(ts, n)
+        _check_finite(chunk, done)
         done += n
         ev = jax.device_get(runner.evaluate(ts.agent.params, runner.eval_keys(done)))
-        chunk = {k: np.asarray(v) for k, v in logs[-1].items()}
+        chunk = jax.device_get(chunk)
         _append_csv(os.path.join(out_dir, "metrics.csv"), [
             {"episode": done, "seed": s, **{k: float(v[s]) for k, v in ev.items()}} for s in range(config.seeds)])
         _append_csv(os.path.join(out_dir, "train_log.csv"), [

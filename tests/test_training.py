@@ -45,6 +45,11 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
     half = RunConfig(**{**config.to_json(), "episodes": 2})
     run(half, str(tmp_path / "split"), log=quiet, runner=runner)
+    # Simulate a stop between logging a chunk and swapping in its checkpoint: a logged row the
+    # checkpoint never saw, and only the old checkpoint left. Resuming must forget the row.
+    with open(tmp_path / "split" / "metrics.csv", "a") as f:
+        f.write("3,0,0.5,0.5,1.0,0.0\n")
+    os.rename(tmp_path / "split" / "checkpoint", tmp_path / "split" / "checkpoint.old")
     resumed = run(config, str(tmp_path / "split"), resume=True, log=quiet, runner=runner)
     jax.tree.map(np.testing.assert_array_equal, full.agent.params, resumed.agent.params)
     jax.tree.map(np.testing.assert_array_equal, full.replay, resumed.replay)
@@ -75,3 +80,7 @@ def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
     assert train.main(["--out", str(out), "--resume", "--seeds", "1"]) == 2
     assert (out / "config.json").read_text() == '{"algorithm": "sac"}'
     assert train.main(["--out", str(tmp_path / "h"), "--history", "0"]) == 2
+    # Flags of settings whose default is None parse to their real type.
+    args = train.build_parser().parse_args(["--replay-extra-slots", "100", "--target-entropy", "-1.5"])
+    assert args.hp_replay_extra_slots == 100 and isinstance(args.hp_replay_extra_slots, int)
+    assert args.hp_target_entropy == -1.5
