@@ -15,9 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -25,16 +23,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import jaxnav  # noqa: E402
-
-
-def median_time(fn, *args, repeats: int) -> float:
-    jax.block_until_ready(fn(*args))  # compile and warm up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
 def make_rollout(env: jaxnav.NavEnv, n: int, steps: int, batched: bool):
@@ -60,6 +49,36 @@ def make_rollout(env: jaxnav.NavEnv, n: int, steps: int, batched: bool):
 
 def make_resets(env: jaxnav.NavEnv, n: int):
     return jax.jit(lambda key, params: jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)[0].sum())
+
+
+def broadcast_cast_rays(origin, angles, segments, mask, max_range):
+    """The plain way: every (beam, edge) pair as one broadcast (N, E) array, then a min. Only
+    here to measure what `geometry.cast_rays`' loop over edges buys."""
+    d = jnp.stack([jnp.cos(angles), jnp.sin(angles)], -1)
+    a = segments[:, 0] - origin
+    e = segments[:, 1] - segments[:, 0]
+    den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
+    safe = jnp.where(den == 0, 1.0, den)
+    t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / safe
+    u = (a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]) / safe
+    ok = (den != 0) & (t >= 0) & (u >= 0) & (u <= 1) & mask[None]
+    return jnp.min(jnp.where(ok, t, max_range), axis=1)
+
+
+def cast_pairs_per_second(env, n: int, repeats: int) -> dict:
+    """Ray casting alone on `training` maps: (beam, edge) pairs per second, both ways."""
+    from jaxnav import geometry
+
+    params = jaxnav.make("training")[1]
+    _, states = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), n), params)
+    segs, mask = jax.vmap(env.obstacle_segments, in_axes=(0, None))(states, params)
+    angles = jax.vmap(env.beam_angles, in_axes=(0, None))(states, params)
+    pairs = n * env.num_beams * segs.shape[1]
+    out = {}
+    for name, fn in [("broadcast", broadcast_cast_rays), ("cast_rays", geometry.cast_rays)]:
+        f = jax.jit(jax.vmap(lambda o, a, s, m: fn(o, a, s, m, params.max_range)))
+        out[name] = pairs / median_time(f, states.pos, angles, segs, mask, repeats=repeats)
+    return out
 
 
 def jaxmarl_jaxnav_steps_per_second(n: int, steps: int, repeats: int) -> float:
@@ -112,6 +131,9 @@ def main() -> None:
             sps_plain, sps_batch = n * args.steps / t_plain, n * args.steps / t_batch
             results[(name, n)] = sps_batch
             print(f"{name:>9} {n:>5} {sps_plain:>13,.0f} {sps_batch:>13,.0f} {n / t_reset:>10,.0f}", flush=True)
+    cast = cast_pairs_per_second(env, 1024, args.repeats)
+    print(f"ray casting alone, 1024 envs x 180 beams x 124 edges: broadcast {cast['broadcast'] / 1e9:.2f} G pairs/s, "
+          f"cast_rays {cast['cast_rays'] / 1e9:.2f} G pairs/s ({cast['cast_rays'] / cast['broadcast']:.1f}x)", flush=True)
     if args.vs_jaxnav:
         try:
             import jaxmarl  # noqa: F401
