@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import jaxnav
 from jaxnav import agents, training
@@ -59,12 +60,21 @@ def seed_keys(config: RunConfig) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(config.seeds))
 
 
+def seed_sharding(seeds: int, devices=None) -> NamedSharding:
+    """Shard the leading (seed) axis over the most local devices that divide `seeds`; on one
+    device this is plain vmap. XLA's SPMD partitioner then runs each device's seeds locally."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
+    return NamedSharding(Mesh(np.array(devices[:n]), ("seed",)), PartitionSpec("seed"))
+
+
 class Run:
     """Compiled functions for one config, shared by training, resuming and tests."""
 
-    def __init__(self, config: RunConfig):
+    def __init__(self, config: RunConfig, devices=None):
         config.validate()
         self.config = config
+        self.sharding = seed_sharding(config.seeds, devices)
         self.hp = config.hparams()
         env, params = jaxnav.make(config.env)
         _, eval_params = jaxnav.make("training")
@@ -73,13 +83,17 @@ class Run:
         self.chunk = jax.jit(jax.vmap(self.trainer.train_chunk, in_axes=(0, None)), static_argnums=1)
         self.evaluate = jax.jit(jax.vmap(self.trainer.evaluate))
 
+    def shard(self, tree):
+        """Place every leaf's seed axis on the devices (jit keeps the placement)."""
+        return jax.device_put(tree, self.sharding)
+
     def initial_state(self) -> training.TrainState:
-        return self.init(seed_keys(self.config))
+        return self.init(self.shard(seed_keys(self.config)))
 
     def eval_keys(self, episode: int) -> jax.Array:
         # Same maps for every seed at a given evaluation, independent of the training keys.
         key = jax.random.fold_in(jax.random.PRNGKey(10_000 + self.config.seed), episode)
-        return jnp.broadcast_to(key, (self.config.seeds, *key.shape))
+        return self.shard(jnp.broadcast_to(key, (self.config.seeds, *key.shape)))
 
 
 def save_checkpoint(out_dir: str, ts: training.TrainState) -> None:
@@ -173,7 +187,7 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     runner = Run(config) if runner is None else runner
     ts = runner.initial_state()
     if resume:
-        ts = load_checkpoint(out_dir, ts)
+        ts = runner.shard(load_checkpoint(out_dir, ts))
         for name in ("metrics.csv", "train_log.csv"):
             _drop_rows_after(os.path.join(out_dir, name), int(ts.episode[0]))
     os.makedirs(out_dir, exist_ok=True)
@@ -181,7 +195,9 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         json.dump(config.to_json(), f, indent=2)
 
     done = int(ts.episode[0])
+    n_dev = runner.sharding.mesh.size
     log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} -> {out_dir}"
+        + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
         + (f" (resuming at episode {done})" if resume else ""))
     t_start, done_start = time.time(), done
     while done < config.episodes:

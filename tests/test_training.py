@@ -84,3 +84,14 @@ def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
     args = train.build_parser().parse_args(["--replay-extra-slots", "100", "--target-entropy", "-1.5"])
     assert args.hp_replay_extra_slots == 100 and isinstance(args.hp_replay_extra_slots, int)
     assert args.hp_target_entropy == -1.5
+
+
+def test_seed_axis_sharded_over_two_devices_equals_one_device():
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = env.get("XLA_FLAGS", "--xla_backend_optimization_level=0") + " --xla_force_host_platform_device_count=2"
+    script = os.path.join(os.path.dirname(__file__), "sharded_run.py")
+    out = subprocess.run([sys.executable, script], env=env, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0 and "SHARDED-EQUAL" in out.stdout, out.stdout[-2000:] + out.stderr[-4000:]
