@@ -18,11 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
-from flax import serialization
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import jaxnav
-from jaxnav import agents, training
+from jaxnav import agents, evaluation, training
 
 
 @dataclasses.dataclass
@@ -139,14 +138,12 @@ def _drop_rows_after(path: str, episode: int) -> None:
 
 
 def export_policy(out_dir: str, config: RunConfig, ts: training.TrainState) -> str:
-    """Actor parameters of every seed (msgpack) and the config needed to rebuild the networks."""
+    """What acting needs, for every seed (`evaluation.policy_params`), into `out_dir/policy/`."""
     path = os.path.join(out_dir, "policy")
-    os.makedirs(path, exist_ok=True)
-    actor = jax.device_get(ts.agent.params)
-    with open(os.path.join(path, "params.msgpack"), "wb") as f:
-        f.write(serialization.to_bytes(actor))
-    with open(os.path.join(path, "config.json"), "w") as f:
-        json.dump(config.to_json(), f, indent=2)
+    hp = config.hparams()
+    stacked = evaluation.policy_params(jax.device_get(ts.agent.params), hp)
+    evaluation.save_policies(path, stacked, config.hp, config.algorithm,
+                             {"episodes": int(ts.episode[0]), "seeds": config.seeds, "env": config.env})
     return path
 
 

@@ -44,6 +44,49 @@ class Episode(NamedTuple):
     path_length: jax.Array  # () m flown; the mean forward speed is path_length / (length · ΔT)
 
 
+def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, history: int, max_steps: int) -> Episode:
+    """Run one episode from (obs0, state) until it ends, acting on the TAO window.
+
+    policy(window (history, obs_dim), key) -> action (2,). `max_steps` (static, = params.max_steps)
+    sizes the padded buffers. A `while_loop`, so an episode that ends after 40 steps costs 40
+    (under vmap: until the last episode of the batch ends).
+    """
+    T = max_steps
+    ep = Episode(
+        obs=jnp.zeros((T + 1, env.obs_dim)).at[0].set(obs0),
+        actions=jnp.zeros((T, 2)),
+        rewards=jnp.zeros(T),
+        terminated=jnp.zeros(T, bool),
+        length=jnp.int32(0),
+        ret=jnp.float32(0.0),
+        goal=jnp.bool_(False),
+        collision=jnp.bool_(False),
+        path_length=jnp.float32(0.0),
+    )
+
+    def body(carry):
+        ep, state, window, key, _ = carry
+        key, k_act, k_step = jax.random.split(key, 3)
+        action = policy(window, k_act)
+        obs, new, reward, done, info = env.step_env(k_step, state, action, params)
+        t = ep.length
+        ep = ep._replace(
+            obs=ep.obs.at[t + 1].set(obs),
+            actions=ep.actions.at[t].set(action),
+            rewards=ep.rewards.at[t].set(reward),
+            terminated=ep.terminated.at[t].set(info["terminated"]),
+            length=t + 1,
+            ret=ep.ret + reward,
+            goal=info["goal"],
+            collision=info["collision"],
+            path_length=ep.path_length + jnp.linalg.norm(new.pos - state.pos),
+        )
+        return ep, new, tao.push_window(window, obs), key, done
+
+    carry = (ep, state, tao.init_window(obs0, history), key, jnp.bool_(False))
+    return jax.lax.while_loop(lambda c: ~c[-1], body, carry)[0]
+
+
 class Trainer(NamedTuple):
     init: callable
     rollout: callable
@@ -67,46 +110,11 @@ def make_train(
     H = hp.history
 
     def rollout(agent_params, key, params: EnvParams, explore: bool) -> Episode:
-        """One episode from a fresh map, acting on the TAO window; stops when it ends."""
+        """One episode of this agent from a fresh map; stops when it ends."""
         k_reset, k_loop = jax.random.split(key)
         obs0, state = env.reset_env(k_reset, params)
-        ep = Episode(
-            obs=jnp.zeros((T + 1, env.obs_dim)).at[0].set(obs0),
-            actions=jnp.zeros((T, 2)),
-            rewards=jnp.zeros(T),
-            terminated=jnp.zeros(T, bool),
-            length=jnp.int32(0),
-            ret=jnp.float32(0.0),
-            goal=jnp.bool_(False),
-            collision=jnp.bool_(False),
-            path_length=jnp.float32(0.0),
-        )
-
-        def cond(carry):
-            _, _, _, _, done = carry
-            return ~done
-
-        def body(carry):
-            ep, state, window, key, _ = carry
-            key, k_act, k_step = jax.random.split(key, 3)
-            action = agents.act(agent_params, window, k_act, explore, hp)
-            obs, new, reward, done, info = env.step_env(k_step, state, action, params)
-            t = ep.length
-            ep = ep._replace(
-                obs=ep.obs.at[t + 1].set(obs),
-                actions=ep.actions.at[t].set(action),
-                rewards=ep.rewards.at[t].set(reward),
-                terminated=ep.terminated.at[t].set(info["terminated"]),
-                length=t + 1,
-                ret=ep.ret + reward,
-                goal=info["goal"],
-                collision=info["collision"],
-                path_length=ep.path_length + jnp.linalg.norm(new.pos - state.pos),
-            )
-            return ep, new, tao.push_window(window, obs), key, done
-
-        carry = (ep, state, tao.init_window(obs0, H), k_loop, jnp.bool_(False))
-        return jax.lax.while_loop(cond, body, carry)[0]
+        policy = lambda window, k: agents.act(agent_params, window, k, explore, hp)
+        return run_episode(env, params, policy, k_loop, obs0, state, H, T)
 
     def init(key) -> TrainState:
         k_agent, k_train = jax.random.split(key)

@@ -1,0 +1,130 @@
+"""Monte Carlo evaluation of trained policies:  python eval.py --episodes 3000 --env dynamic
+
+Every algorithm and seed meets the same episodes (keys from --seed alone). Writes
+OUT/eval.json and OUT/eval.csv (per seed and across seeds) and prints a table like the paper's.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxnav
+from jaxnav import agents, evaluation
+
+DEFAULT_POLICIES = os.path.join("results", "policies")
+
+
+def find_policies(root: str, algos: list[str]) -> dict[str, str]:
+    """algo -> policy folder. `root` may be a policy folder, a run folder (root/policy) or a folder
+    of either, one per algorithm (root/ALGO or root/ALGO/policy)."""
+    def policy_dir(path):
+        for cand in (path, os.path.join(path, "policy")):
+            if os.path.exists(os.path.join(cand, "policy.json")):
+                return cand
+        return None
+
+    single = policy_dir(root)
+    if single:
+        with open(os.path.join(single, "policy.json")) as f:
+            return {json.load(f)["algorithm"]: single}
+    found = {}
+    for algo in algos:
+        path = policy_dir(os.path.join(root, algo))
+        if path:
+            found[algo] = path
+    return found
+
+
+def latency(env, env_params, hp, params, batch: int, repeats: int = 200) -> float:
+    """Seconds per call of the jitted deterministic policy on `batch` windows, warm, median."""
+    one = jax.tree.map(lambda x: x[0], params)
+    windows = jnp.full((batch, hp.history, env.obs_dim), 0.5)
+    act = jax.jit(jax.vmap(lambda w: agents.act(one, w, jax.random.PRNGKey(0), False, hp)))
+    jax.block_until_ready(act(windows))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(act(windows))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--episodes", type=int, default=3000, help="episodes per scenario (paper: 3,000)")
+    p.add_argument("--env", default="all", help=f"scenario, or all: {', '.join(jaxnav.SCENARIOS)}")
+    p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS), help="algorithms to evaluate")
+    p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder, or folder of them per algorithm")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
+    p.add_argument("--out", default=os.path.join("results", "eval"), help="output folder")
+    p.add_argument("--latency", action="store_true", help="also time one action, batch 1 and batch 1024")
+    args = p.parse_args(argv)
+
+    try:
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        envs = list(jaxnav.SCENARIOS) if args.env == "all" else [args.env]
+        for name in envs:
+            jaxnav.make(name)
+        unknown = [a for a in args.algos if a not in agents.ALGORITHMS]
+        if unknown:
+            raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
+        if not os.path.isdir(args.policies):
+            raise FileNotFoundError(f"no policy folder {args.policies!r}")
+        found = {a: d for a, d in find_policies(args.policies, args.algos).items() if a in args.algos}
+        if not found:
+            raise FileNotFoundError(
+                f"no trained policies for {', '.join(args.algos)} in {args.policies!r}. Train them with "
+                "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
+                "or copy each run's policy/ folder to results/policies/<algo>/")
+        loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
+    except (ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+    keys = evaluation.episode_keys(args.seed, args.episodes)
+    report = {"episodes": args.episodes, "seed": args.seed, "policies": found, "results": {}}
+    rows = []
+    print(f"{'env':>9} {'algo':>8} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
+    for name in envs:
+        env, env_params = jaxnav.make(name)
+        for algo, (hp, params, meta) in loaded.items():
+            t0 = time.time()
+            per_episode = evaluation.evaluate(env, env_params, hp, params, keys)
+            per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
+            summary = {m: evaluation.across_seeds(per_seed[m]) for m in evaluation.METRICS}
+            report["results"].setdefault(name, {})[algo] = {
+                "per_seed": {m: per_seed[m].tolist() for m in evaluation.METRICS},
+                "summary": summary, "seconds": time.time() - t0}
+            for s in range(len(per_seed["goal_rate"])):
+                rows.append({"env": name, "algo": algo, "seed": s, **{m: float(per_seed[m][s]) for m in evaluation.METRICS}})
+            cells = " ".join(f"{summary[m]['mean']:>9.3f} ±{summary[m]['ci95']:>7.3f}" for m in evaluation.METRICS)
+            print(f"{name:>9} {algo:>8} {summary['goal_rate']['n']:>5} {cells}", flush=True)
+    if args.latency:
+        report["latency_ms"] = {}
+        env, env_params = jaxnav.make("training")
+        for algo, (hp, params, _) in loaded.items():
+            lat = {b: 1e3 * latency(env, env_params, hp, params, b) for b in (1, 1024)}
+            report["latency_ms"][algo] = {"batch1": lat[1], "batch1024_per_action": lat[1024] / 1024}
+            print(f"latency {algo:>8}: {lat[1]:.3f} ms per action at batch 1, {lat[1024] / 1024 * 1e3:.2f} µs per action at batch 1024")
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "eval.json"), "w") as f:
+        json.dump(report, f, indent=2)
+    with open(os.path.join(args.out, "eval.csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {os.path.join(args.out, 'eval.json')} and eval.csv (± is the 95% interval across seeds)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

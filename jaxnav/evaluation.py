@@ -1,0 +1,153 @@
+"""Monte Carlo evaluation of deterministic policies (SPEC §8), vmapped over episodes and seeds.
+
+The scenario keys (map, start, goal, sensor noise) of episode i are a function of the evaluation
+seed and i alone, so every algorithm and every training seed meets the same episodes:
+
+    episodes = evaluate(env, params, policy_fn, stacked_params, num_episodes=3000, seed=0)
+    table = summarize(episodes, params)          # per seed, mean, std and 95% interval across seeds
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization
+
+from jaxnav import agents
+from jaxnav.env import EnvParams, NavEnv
+from jaxnav.training import Episode, run_episode
+
+METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
+
+
+def episode_keys(seed: int, num_episodes: int) -> jax.Array:
+    """(num_episodes, 2): the keys of the evaluation episodes; depend on `seed` only."""
+    return jax.random.split(jax.random.PRNGKey(seed), num_episodes)
+
+
+def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int) -> Episode:
+    """One episode per key with `policy(window, key) -> action` -> Episode with a leading (E,) axis.
+
+    The key fixes the map, start, goal and the per-step keys (dynamic obstacles, sensor noise)
+    whatever the policy does, so every policy meets the same episodes."""
+
+    def one(key):
+        k_reset, k_steps = jax.random.split(key)
+        obs0, state = env.reset_env(k_reset, params)
+        return run_episode(env, params, policy, k_steps, obs0, state, history, int(params.max_steps))
+
+    return jax.vmap(one)(keys)
+
+
+def episode_metrics(eps: Episode) -> dict:
+    """Per-episode arrays (..., E): goal, collision, timeout, length (steps), path length, return."""
+    return {
+        "goal": eps.goal,
+        "collision": eps.collision,
+        "timeout": ~eps.goal & ~eps.collision,
+        "length": eps.length,
+        "path_length": eps.path_length,
+        "return": eps.ret,
+    }
+
+
+def seed_metrics(per_episode: dict, dt: float) -> dict:
+    """Aggregate per-episode arrays (S, E) to per-seed metrics (S,).
+
+    velocity, time_to_goal and path_length are means over the seed's successful episodes (NaN
+    for a seed that never reached the goal); the rates and the return are over all episodes."""
+    goal = np.asarray(per_episode["goal"], bool)
+    length = np.asarray(per_episode["length"], np.float64)
+    path = np.asarray(per_episode["path_length"], np.float64)
+    n_goal = goal.sum(-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        over_goal = lambda x: np.where(n_goal > 0, (x * goal).sum(-1) / n_goal, np.nan)
+        return {
+            "goal_rate": goal.mean(-1),
+            "collision_rate": np.asarray(per_episode["collision"], bool).mean(-1),
+            "timeout_rate": np.asarray(per_episode["timeout"], bool).mean(-1),
+            "velocity": over_goal(path / np.maximum(length * dt, 1e-9)),
+            "time_to_goal": over_goal(length * dt),
+            "path_length": over_goal(path),
+            "return": np.asarray(per_episode["return"], np.float64).mean(-1),
+        }
+
+
+# Two-sided 97.5% Student-t quantiles for n - 1 degrees of freedom (n seeds), for 95% intervals.
+_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
+         10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042}
+
+
+def across_seeds(values: np.ndarray) -> dict:
+    """Mean, std (ddof 1), 95% t-interval half-width, 10th/90th percentiles over seeds (NaNs
+    dropped)."""
+    v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v)]
+    n = len(v)
+    if n == 0:
+        return {"mean": math.nan, "std": math.nan, "ci95": math.nan, "p10": math.nan, "p90": math.nan, "n": 0}
+    std = float(v.std(ddof=1)) if n > 1 else 0.0
+    dof = n - 1
+    t = _T975[max(k for k in _T975 if k <= dof)] if dof >= 1 else math.nan
+    return {"mean": float(v.mean()), "std": std, "ci95": t * std / math.sqrt(n) if n > 1 else math.nan,
+            "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)), "n": n}
+
+
+# ---------------------------------------------------------------- trained policies
+
+
+def policy_params(params: dict, hp: agents.HParams) -> dict:
+    """The part of an agent's parameters that acting needs: the actor, plus the critic's backbone
+    when it is shared (SPEC §6). This is what runs export and `eval.py` loads."""
+    out = {"actor": params["actor"], "critic": {}}
+    if hp.backbone == "shared":
+        out["critic"] = {"backbone": params["critic"]["backbone"]}
+    return out
+
+
+def save_policies(path: str, stacked: dict, hp_overrides: dict, algorithm: str, meta: dict | None = None) -> None:
+    """Write stacked (S, ...) policy params and what rebuilds the networks."""
+    os.makedirs(path, exist_ok=True)
+    with open(os.path.join(path, "params.msgpack"), "wb") as f:
+        f.write(serialization.msgpack_serialize(jax.device_get(stacked)))
+    with open(os.path.join(path, "policy.json"), "w") as f:
+        json.dump({"algorithm": algorithm, "hp": hp_overrides, **(meta or {})}, f, indent=2)
+
+
+def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
+    """-> (hp, stacked params with a leading seed axis, the policy.json contents)."""
+    meta_path = os.path.join(path, "policy.json")
+    params_path = os.path.join(path, "params.msgpack")
+    if not (os.path.exists(meta_path) and os.path.exists(params_path)):
+        raise FileNotFoundError(f"{path} is not a policy folder (needs policy.json and params.msgpack)")
+    with open(meta_path) as f:
+        meta = json.load(f)
+    hp_fields = {k: tuple(v) if isinstance(v, list) else v for k, v in meta.get("hp", {}).items()}
+    hp = agents.HParams(algorithm=meta["algorithm"], **hp_fields)
+    with open(params_path, "rb") as f:
+        params = serialization.msgpack_restore(f.read())
+    expected = jax.tree.structure(policy_params(jax.eval_shape(lambda: agents.init(jax.random.PRNGKey(0), hp)).params, hp))
+    if jax.tree.structure(params) != expected:
+        raise ValueError(f"{path}: the parameters do not match a {meta['algorithm']} policy with its settings")
+    params = jax.tree.map(jnp.asarray, params)
+    return hp, params, meta
+
+
+def policy_fn(hp: agents.HParams, params: dict):
+    """Deterministic `policy(window, key) -> action` of one seed's params."""
+    return lambda window, key: agents.act(params, window, key, False, hp)
+
+
+def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
+             chunk: int = 500) -> dict:
+    """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
+
+    Episodes run `chunk` at a time (vmapped over seeds and episodes) to bound memory."""
+    run = jax.jit(jax.vmap(lambda p, k: episode_metrics(rollouts(env, params, policy_fn(hp, p), k, hp.history)),
+                           in_axes=(0, None)))
+    parts = [jax.device_get(run(stacked, keys[i:i + chunk])) for i in range(0, len(keys), chunk)]
+    return {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}

@@ -1,0 +1,126 @@
+"""Monte Carlo evaluation: shared keys, scripted outcomes, agreement with a plain loop, eval.py errors."""
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import agents, evaluation, tao
+from jaxnav.training import run_episode
+from test_env import ENV, empty_state
+
+ahead = lambda window, key: jnp.array([1.0, 0.0])  # v = 0.5 m/s straight on
+
+
+def test_identical_keys_give_identical_episodes_across_algorithms():
+    env, params = jaxnav.make("static2", max_steps=40)
+    keys = evaluation.episode_keys(3, 6)
+    starts = []
+    for algo in ("tao_td3", "td3"):
+        hp = agents.HParams(algorithm=algo, max_episode_steps=40)
+        pol = evaluation.policy_fn(hp, agents.init(jax.random.PRNGKey(1), hp).params)
+        eps = jax.jit(lambda k: evaluation.rollouts(env, params, pol, k, hp.history))(keys)
+        starts.append(np.asarray(eps.obs[:, 0]))
+    np.testing.assert_array_equal(starts[0], starts[1])  # same maps, starts, goals, first readings
+    # The same policy on the same keys replays exactly; other keys give other maps.
+    again = jax.jit(lambda k: evaluation.rollouts(env, params, ahead, k, 1))
+    a, b = again(keys), again(keys)
+    jax.tree.map(np.testing.assert_array_equal, a, b)
+    assert not np.allclose(again(evaluation.episode_keys(4, 6)).obs[:, 0], a.obs[:, 0])
+
+
+def scripted(state, params, steps=300):
+    fn = jax.jit(lambda s: run_episode(ENV, params, ahead, jax.random.PRNGKey(0), ENV.get_obs(jax.random.PRNGKey(1), s, params), s, 1, steps))
+    return fn(state)
+
+
+def test_scripted_policies_give_the_metrics_they_must():
+    params = jaxnav.make("training", num_static=0)[1]
+    to_goal = scripted(empty_state(params, [5.05, 5.0], 0.0, [8.0, 5.0]), params)  # goal at step 17
+    box = [[7.0, 4.0], [8.0, 4.0], [8.0, 6.0], [7.0, 6.0]]
+    crash = scripted(empty_state(params, [1.05, 5.0], 0.0, [1.5, 8.5], [box]), params)  # obstacle at 39
+    per_ep = jax.tree.map(lambda a, b: np.stack([np.stack([a, b])]),
+                          evaluation.episode_metrics(to_goal), evaluation.episode_metrics(crash))  # (1 seed, 2 eps)
+    m = evaluation.seed_metrics(per_ep, float(params.dt))
+    assert m["goal_rate"][0] == 0.5 and m["collision_rate"][0] == 0.5 and m["timeout_rate"][0] == 0.0
+    np.testing.assert_allclose(m["time_to_goal"][0], 17 * 0.3, rtol=1e-6)
+    np.testing.assert_allclose(m["path_length"][0], 17 * 0.15, rtol=1e-5)
+    np.testing.assert_allclose(m["velocity"][0], 0.5, rtol=1e-5)
+    assert int(crash.length) == 39 and bool(crash.collision) and float(crash.rewards[38]) == -100.0
+    np.testing.assert_allclose(float(crash.ret), float(crash.rewards[:39].sum()), rtol=1e-6)
+    # A seed that never reaches the goal has no success metrics, and is left out across seeds.
+    never = evaluation.seed_metrics(jax.tree.map(lambda x: x[:, 1:], per_ep), 0.3)
+    assert math.isnan(never["velocity"][0])
+
+
+def test_metrics_equal_a_plain_python_loop_over_the_same_episodes():
+    env, params = jaxnav.make("dynamic", max_steps=50)
+    hp = agents.HParams(algorithm="tao_td3", history=5, max_episode_steps=50)
+    stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(
+        jax.random.split(jax.random.PRNGKey(2), 2))
+    keys = evaluation.episode_keys(7, 5)
+    per_ep = evaluation.evaluate(env, params, hp, stacked, keys, chunk=3)  # 2 chunks: 3 + 2
+    step = jax.jit(lambda k, s, a: env.step_env(k, s, a, params))
+    reset = jax.jit(lambda k: env.reset_env(k, params))
+    for s in range(2):
+        one = jax.tree.map(lambda x: x[s], stacked)
+        act = jax.jit(lambda w: agents.act(one, w, jax.random.PRNGKey(0), False, hp))
+        for e, key in enumerate(keys):
+            k_reset, key = jax.random.split(key)
+            obs, state = reset(k_reset)
+            window = tao.init_window(obs, hp.history)
+            ret, path, n, info = 0.0, 0.0, 0, None
+            while True:
+                key, _, k_step = jax.random.split(key, 3)
+                obs, new, r, done, info = step(k_step, state, act(window))
+                ret += float(r)
+                path += float(jnp.linalg.norm(new.pos - state.pos))
+                n += 1
+                state, window = new, tao.push_window(window, obs)
+                if bool(done):
+                    break
+            assert per_ep["length"][s, e] == n and per_ep["goal"][s, e] == bool(info["goal"])
+            assert per_ep["collision"][s, e] == bool(info["collision"])
+            np.testing.assert_allclose(per_ep["return"][s, e], ret, rtol=1e-4, atol=1e-3)
+            np.testing.assert_allclose(per_ep["path_length"][s, e], path, rtol=1e-4, atol=1e-5)
+    m = evaluation.seed_metrics(per_ep, 0.3)
+    np.testing.assert_allclose(m["collision_rate"], per_ep["collision"].mean(1))
+    np.testing.assert_allclose(m["return"], per_ep["return"].mean(1))
+
+
+def test_across_seeds_interval():
+    s = evaluation.across_seeds(np.array([0.8, 0.9, 1.0, np.nan]))
+    assert s["n"] == 3 and abs(s["mean"] - 0.9) < 1e-12
+    np.testing.assert_allclose(s["ci95"], 4.303 * 0.1 / math.sqrt(3), rtol=1e-9)
+
+
+def test_eval_cli_end_to_end_and_bad_input(tmp_path):
+    import eval as eval_cli
+
+    hp = agents.HParams(algorithm="td3")
+    stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(
+        jax.random.split(jax.random.PRNGKey(0), 2))
+    evaluation.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
+    out = tmp_path / "out"
+    assert eval_cli.main(["--episodes", "4", "--env", "static1", "--policies", str(tmp_path / "pol"), "--out", str(out)]) == 0
+    report = json.loads((out / "eval.json").read_text())
+    res = report["results"]["static1"]["td3"]
+    assert len(res["per_seed"]["goal_rate"]) == 2
+    for s in range(2):
+        total = sum(res["per_seed"][m][s] for m in ("goal_rate", "collision_rate", "timeout_rate"))
+        assert abs(total - 1.0) < 1e-9
+    assert (out / "eval.csv").read_text().count("\n") == 3
+    pol = str(tmp_path / "pol")
+    assert eval_cli.main(["--policies", str(tmp_path / "missing")]) == 2
+    assert eval_cli.main(["--policies", pol, "--env", "mars"]) == 2
+    assert eval_cli.main(["--policies", pol, "--algos", "ppo"]) == 2
+    assert eval_cli.main(["--policies", pol, "--episodes", "0"]) == 2
+    assert eval_cli.main(["--policies", pol, "--algos", "sac"]) == 2  # none of that algorithm there
+    # A policy folder whose parameters do not fit its settings.
+    meta = tmp_path / "pol" / "td3" / "policy.json"
+    meta.write_text(json.dumps({"algorithm": "tao_td3", "hp": {}}))
+    assert eval_cli.main(["--policies", pol, "--episodes", "2", "--env", "static1"]) == 2
