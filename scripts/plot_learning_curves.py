@@ -1,0 +1,62 @@
+"""Learning curves (paper Fig. 3) from training runs' metrics.csv: mean across seeds and the
+10th-90th percentile band of goal rate, collision rate and return.
+
+    python scripts/plot_learning_curves.py results/runs/td3 [results/runs/sac ...] --out results/figures/learning_curves.png
+"""
+import argparse
+import csv
+import json
+import os
+from collections import defaultdict
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
+PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
+
+
+def load(run_dir: str):
+    """-> label, episodes (K,), {metric: (K, seeds)}."""
+    with open(os.path.join(run_dir, "config.json")) as f:
+        label = json.load(f)["algorithm"]
+    by_ep = defaultdict(dict)
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
+        for row in csv.DictReader(f):
+            by_ep[int(row["episode"])][int(row["seed"])] = row
+    episodes = np.array(sorted(by_ep))
+    seeds = sorted(by_ep[episodes[0]])
+    data = {m: np.array([[float(by_ep[e][s][m]) for s in seeds] for e in episodes]) for m, _ in PANELS}
+    return label, episodes, data
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+")
+    parser.add_argument("--out", default="results/figures/learning_curves.png")
+    args = parser.parse_args()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for run in args.runs:
+        label, ep, data = load(run)
+        for ax, (metric, title) in zip(axes, PANELS):
+            v = data[metric]
+            color = COLORS.get(label)
+            ax.plot(ep, v.mean(1), color=color, label=f"{label} ({v.shape[1]} seeds)")
+            ax.fill_between(ep, np.percentile(v, 10, axis=1), np.percentile(v, 90, axis=1), color=color, alpha=0.2)
+            ax.set_title(title)
+            ax.set_xlabel("training episode")
+    axes[0].legend()
+    for ax in axes[:2]:
+        ax.set_ylim(-0.02, 1.02)
+    fig.suptitle("Evaluation on 30 random training maps every 100 episodes (mean, 10th-90th percentile across seeds)")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
