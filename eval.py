@@ -13,8 +13,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 import jaxnav
 from jaxnav import agents, evaluation
@@ -41,20 +39,6 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
         if path:
             found[algo] = path
     return found
-
-
-def latency(env, env_params, hp, params, batch: int, repeats: int = 200) -> float:
-    """Seconds per call of the jitted deterministic policy on `batch` windows, warm, median."""
-    one = jax.tree.map(lambda x: x[0], params)
-    windows = jnp.full((batch, hp.history, env.obs_dim), 0.5)
-    act = jax.jit(jax.vmap(lambda w: agents.act(one, w, jax.random.PRNGKey(0), False, hp)))
-    jax.block_until_ready(act(windows))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(act(windows))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,9 +94,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:>9} {algo:>8} {summary['goal_rate']['n']:>5} {cells}", flush=True)
     if args.latency:
         report["latency_ms"] = {}
-        env, env_params = jaxnav.make("training")
         for algo, (hp, params, _) in loaded.items():
-            lat = {b: 1e3 * latency(env, env_params, hp, params, b) for b in (1, 1024)}
+            one = jax.tree.map(lambda x: x[0], params)
+            lat = {b: 1e3 * evaluation.action_latency(hp, one, b) for b in (1, 1024)}
             report["latency_ms"][algo] = {"batch1": lat[1], "batch1024_per_action": lat[1024] / 1024}
             print(f"latency {algo:>8}: {lat[1]:.3f} ms per action at batch 1, {lat[1024] / 1024 * 1e3:.2f} µs per action at batch 1024")
     os.makedirs(args.out, exist_ok=True)

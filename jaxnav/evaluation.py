@@ -151,3 +151,19 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
                            in_axes=(0, None)))
     parts = [jax.device_get(run(stacked, keys[i:i + chunk])) for i in range(0, len(keys), chunk)]
     return {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}
+
+
+def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200) -> float:
+    """Median seconds of one call of the jitted deterministic policy on `batch` windows (H, obs_dim),
+    warm (compiled, run once first). Independent of the weights' values."""
+    import time
+
+    windows = jnp.full((batch, hp.history, hp.obs_dim), 0.5)
+    act = jax.jit(jax.vmap(lambda w: agents.act(params, w, jax.random.PRNGKey(0), False, hp)))
+    jax.block_until_ready(act(windows))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(act(windows))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))

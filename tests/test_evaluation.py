@@ -106,10 +106,11 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
         jax.random.split(jax.random.PRNGKey(0), 2))
     evaluation.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
     out = tmp_path / "out"
-    assert eval_cli.main(["--episodes", "4", "--env", "static1", "--policies", str(tmp_path / "pol"), "--out", str(out)]) == 0
+    assert eval_cli.main(["--episodes", "4", "--env", "static1", "--policies", str(tmp_path / "pol"), "--out", str(out), "--latency"]) == 0
     report = json.loads((out / "eval.json").read_text())
     res = report["results"]["static1"]["td3"]
     assert len(res["per_seed"]["goal_rate"]) == 2
+    assert 0 < report["latency_ms"]["td3"]["batch1"] < 1000
     for s in range(2):
         total = sum(res["per_seed"][m][s] for m in ("goal_rate", "collision_rate", "timeout_rate"))
         assert abs(total - 1.0) < 1e-9
