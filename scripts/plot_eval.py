@@ -1,0 +1,50 @@
+"""Each Monte Carlo metric per scenario and algorithm (paper Fig. 4) from eval.py's eval.json:
+bars are the mean across seeds, whiskers the 95% interval.
+
+    python scripts/plot_eval.py results/eval/eval.json --out results/figures/monte_carlo.png
+"""
+import argparse
+import json
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
+PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("timeout_rate", "timeout rate"),
+          ("velocity", "velocity on successes (m/s)"), ("time_to_goal", "time to goal (s)"), ("path_length", "path length (m)")]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("eval_json")
+    parser.add_argument("--out", default="results/figures/monte_carlo.png")
+    args = parser.parse_args()
+    with open(args.eval_json) as f:
+        report = json.load(f)
+    envs = list(report["results"])
+    algos = sorted({a for e in envs for a in report["results"][e]}, key=lambda a: list(COLORS).index(a))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
+    width = 0.8 / len(algos)
+    x = np.arange(len(envs))
+    for ax, (metric, title) in zip(axes.flat, PANELS):
+        for j, algo in enumerate(algos):
+            s = [report["results"][e].get(algo, {}).get("summary", {}).get(metric, {}) for e in envs]
+            mean = [v.get("mean", np.nan) for v in s]
+            err = [v.get("ci95", np.nan) for v in s]
+            ax.bar(x + (j - (len(algos) - 1) / 2) * width, mean, width, yerr=err, color=COLORS[algo], label=algo, capsize=3)
+        ax.set_xticks(x, envs)
+        ax.set_title(title)
+    axes.flat[0].legend()
+    fig.suptitle(f"Monte Carlo evaluation, {report['episodes']} episodes per scenario (same episodes for every policy)")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    fig.savefig(args.out, dpi=100)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

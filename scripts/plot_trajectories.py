@@ -1,0 +1,116 @@
+"""Trajectories of several algorithms on the same maps (paper Fig. 5), and a GIF of one episode.
+
+    python scripts/plot_trajectories.py --policies results/policies --env static2 --out results/figures/trajectories_static2.png
+    python scripts/plot_trajectories.py --policies results/policies --env dynamic --gif results/figures/episode.gif
+
+Maps come from evaluation keys (--seed), as in eval.py. Among the first --search episodes it shows
+those where the algorithms' outcomes differ most (TAO-TD3 reaching the goal where a baseline
+collides or times out: the wrap-around, narrow-passage and dead-end cases of the paper), else the
+first ones. Each policy is the first seed of its folder unless --policy-seed says otherwise.
+"""
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+
+import jaxnav  # noqa: E402
+from jaxnav import agents, evaluation, tao  # noqa: E402
+from jaxnav.render import draw_state  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from eval import find_policies  # noqa: E402
+
+COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
+
+
+def record(env, params, hp, one, key):
+    """Step one episode on the host (for pictures), with the same key use as evaluation.rollouts.
+    -> list of states (the first one is the reset state), outcome string."""
+    step = jax.jit(lambda k, s, a: env.step_env(k, s, a, params))
+    act = jax.jit(lambda w: agents.act(one, w, jax.random.PRNGKey(0), False, hp))
+    k_reset, key = jax.random.split(key)
+    obs, state = jax.jit(lambda k: env.reset_env(k, params))(k_reset)
+    window, states = tao.init_window(obs, hp.history), [state]
+    while True:
+        key, _, k_step = jax.random.split(key, 3)
+        obs, state, _, done, info = step(k_step, state, act(window))
+        window = tao.push_window(window, obs)
+        states.append(state)
+        if bool(done):
+            outcome = "goal" if bool(info["goal"]) else "collision" if bool(info["collision"]) else "timeout"
+            return states, outcome
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policies", default=os.path.join("results", "policies"))
+    p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS))
+    p.add_argument("--env", default="static2")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--policy-seed", type=int, default=0)
+    p.add_argument("--search", type=int, default=200, help="episodes searched for telling cases")
+    p.add_argument("--panels", type=int, default=3)
+    p.add_argument("--out", default=None, help="PNG of trajectories")
+    p.add_argument("--gif", default=None, help="GIF of the first algorithm's first shown episode")
+    args = p.parse_args()
+    found = find_policies(args.policies, args.algos)
+    if not found:
+        sys.exit(f"error: no policies for {args.algos} in {args.policies}")
+    env, params = jaxnav.make(args.env)
+    keys = evaluation.episode_keys(args.seed, args.search)
+    loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
+    ones = {a: (hp, jax.tree.map(lambda x: x[args.policy_seed], ps)) for a, (hp, ps, _) in loaded.items()}
+    outcomes = {a: evaluation.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys)
+                for a, (hp, one) in ones.items()}
+    score = np.zeros(args.search)
+    if "tao_td3" in outcomes:
+        tao_goal = outcomes["tao_td3"]["goal"][0]
+        for a, m in outcomes.items():
+            if a != "tao_td3":
+                score += tao_goal & ~m["goal"][0]
+    chosen = np.argsort(-score, kind="stable")[: args.panels]
+    if args.out:
+        fig, axes = plt.subplots(1, len(chosen), figsize=(5 * len(chosen), 5.6), squeeze=False)
+        for ax, i in zip(axes[0], chosen):
+            labels = []
+            for a, (hp, one) in ones.items():
+                states, outcome = record(env, params, hp, one, keys[i])
+                traj = np.array([np.asarray(s.pos) for s in states])
+                if a == next(iter(ones)):
+                    draw_state(ax, env, states[0], params, beams=False)
+                ax.plot(traj[:, 0], traj[:, 1], color=COLORS[a], lw=1.8)
+                labels.append(f"{a}: {outcome}")
+            ax.set_title(f"{args.env}, episode {i}\n" + ", ".join(labels), fontsize=9)
+        fig.tight_layout()
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        fig.savefig(args.out, dpi=100)
+        print(f"wrote {args.out}")
+    if args.gif:
+        a = next(iter(ones))
+        hp, one = ones[a]
+        states, outcome = record(env, params, hp, one, keys[chosen[0]])
+        fig, ax = plt.subplots(figsize=(5, 5))
+        traj = np.array([np.asarray(s.pos) for s in states])
+
+        def frame(t):
+            ax.clear()
+            draw_state(ax, env, states[t], params, trajectory=traj[: t + 1], trajectory_color=COLORS[a],
+                       title=f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
+
+        anim = FuncAnimation(fig, frame, frames=len(states))
+        os.makedirs(os.path.dirname(args.gif) or ".", exist_ok=True)
+        anim.save(args.gif, writer=PillowWriter(fps=10))
+        print(f"wrote {args.gif} ({len(states)} frames)")
+
+
+if __name__ == "__main__":
+    main()
