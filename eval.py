@@ -41,6 +41,14 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     return found
 
 
+def _nan_to_none(x):
+    if isinstance(x, dict):
+        return {k: _nan_to_none(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_nan_to_none(v) for v in x]
+    return None if isinstance(x, float) and x != x else x
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--episodes", type=int, default=3000, help="episodes per scenario (paper: 3,000)")
@@ -101,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"latency {algo:>8}: {lat[1]:.3f} ms per action at batch 1, {lat[1024] / 1024 * 1e3:.2f} µs per action at batch 1024")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "eval.json"), "w") as f:
-        json.dump(report, f, indent=2)
+        json.dump(_nan_to_none(report), f, indent=2)  # strict JSON: a metric with no successes is null
     with open(os.path.join(args.out, "eval.csv"), "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

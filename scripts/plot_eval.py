@@ -33,8 +33,8 @@ def main() -> None:
     for ax, (metric, title) in zip(axes.flat, PANELS):
         for j, algo in enumerate(algos):
             s = [report["results"][e].get(algo, {}).get("summary", {}).get(metric, {}) for e in envs]
-            mean = [v.get("mean", np.nan) for v in s]
-            err = [v.get("ci95", np.nan) for v in s]
+            mean = [np.nan if v.get("mean") is None else v["mean"] for v in s]
+            err = [np.nan if v.get("ci95") is None else v["ci95"] for v in s]
             ax.bar(x + (j - (len(algos) - 1) / 2) * width, mean, width, yerr=err, color=COLORS[algo], label=algo, capsize=3)
         ax.set_xticks(x, envs)
         ax.set_title(title)
