@@ -2,6 +2,7 @@
 import os
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -99,3 +100,26 @@ def test_seed_axis_sharded_over_two_devices_equals_one_device():
     script = os.path.join(os.path.dirname(__file__), "sharded_run.py")
     out = subprocess.run([sys.executable, script], env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0 and "SHARDED-EQUAL" in out.stdout, out.stdout[-2000:] + out.stderr[-4000:]
+
+
+def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path):
+    from jaxnav.experiment import load_checkpoint
+
+    config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, eval_episodes=2, hp=TINY)
+    runner = Run(config)
+    real_chunk, calls = runner.chunk, []
+
+    def chunk_with_nan_in_second(ts, n):  # a loss going NaN in episode 4 (2nd of chunk 2), seed 1
+        ts, log = real_chunk(ts, n)
+        calls.append(n)
+        if len(calls) == 2:
+            log = {**log, "critic_loss": log["critic_loss"].at[1, 1].set(jnp.nan)}
+        return ts, log
+
+    runner.chunk = chunk_with_nan_in_second
+    with pytest.raises(FloatingPointError, match="critic_loss is not finite at episode 4, seed 1"):
+        run(config, str(tmp_path), log=lambda *a, **k: None, runner=runner)
+    assert not os.path.exists(tmp_path / "policy")
+    saved = load_checkpoint(str(tmp_path), runner.initial_state())
+    assert int(saved.episode[0]) == 2  # the last good chunk's checkpoint, not the poisoned one
+    assert open(tmp_path / "metrics.csv").read().count("\n") == 1 + 2  # header + 2 seeds at episode 2
