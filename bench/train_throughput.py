@@ -5,8 +5,9 @@
 
 For each algorithm: the median time of one vmapped exploring episode (rollout, stopping when every
 seed's episode has ended), of one episode's updates (10 critic + 5 actor, all seeds), the
-projected wall-clock of the 10,000-episode run, and the FLOP/s of the compiled update (XLA's cost
-analysis) against a float32 matmul peak measured in the same process.
+projected wall-clock of the 10,000-episode run, and the matmul FLOP/s of the update (counted from
+its jaxpr, loops included; see `matmul_flops`) against a float32 matmul peak measured in the same
+process.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
@@ -31,10 +33,37 @@ def matmul_peak(repeats: int) -> float:
     return 2 * n**3 / median_time(f, a, repeats=repeats)
 
 
-def flops_of(compiled) -> float:
-    cost = compiled.cost_analysis()
-    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-    return float(cost.get("flops", float("nan")))
+def matmul_flops(fn, *args) -> float:
+    """Multiply-add FLOPs (2·M·N·K per dot) of `fn(*args)`, read off its jaxpr with every `scan`
+    body counted `length` times. XLA's own cost analysis counts a loop body once, which makes it
+    useless here: the update is a scan of scans with an LSTM scan inside."""
+
+    def count(jaxpr) -> float:
+        total = 0.0
+        for eqn in jaxpr.eqns:
+            name = eqn.primitive.name
+            if name == "dot_general":
+                (lc, rc), (lb, rb) = eqn.params["dimension_numbers"]
+                lhs, rhs = (v.aval.shape for v in eqn.invars)
+                k = np.prod([lhs[i] for i in lc])
+                batch = np.prod([lhs[i] for i in lb])
+                m = np.prod([d for i, d in enumerate(lhs) if i not in lc and i not in lb])
+                n = np.prod([d for i, d in enumerate(rhs) if i not in rc and i not in rb])
+                total += 2.0 * batch * m * n * k
+                continue
+            inner = [v for v in eqn.params.values() if hasattr(v, "jaxpr") or hasattr(v, "eqns")]
+            for branches in (eqn.params.get("branches") or ()):
+                inner.append(branches)
+            sub = [count(j.jaxpr if hasattr(j, "jaxpr") else j) for j in inner]
+            if name == "cond":
+                total += max(sub, default=0.0)
+            elif name == "while":
+                raise ValueError("matmul_flops: a while loop has no static trip count")
+            else:
+                total += (eqn.params["length"] if name == "scan" else 1) * sum(sub)
+        return total
+
+    return count(jax.make_jaxpr(fn)(*args).jaxpr)
 
 
 def main() -> None:
@@ -66,7 +95,7 @@ def main() -> None:
 
         upd = jax.jit(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)))
         t_upd = median_time(upd, ts.agent, ts.replay, keys, repeats=args.repeats)
-        flops = flops_of(upd.lower(ts.agent, ts.replay, keys).compile())
+        flops = matmul_flops(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)), ts.agent, ts.replay, keys)
         projected = (t_roll + t_upd) * args.episodes / 60
         print(f"{algo:>8} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
               f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
