@@ -52,7 +52,7 @@ def _nan_to_none(x):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--episodes", type=int, default=3000, help="episodes per scenario (paper: 3,000)")
-    p.add_argument("--env", default="all", help=f"scenario, or all: {', '.join(jaxnav.SCENARIOS)}")
+    p.add_argument("--env", nargs="+", default=["all"], help=f"scenarios, or all: {', '.join(jaxnav.SCENARIOS)}")
     p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS), help="algorithms to evaluate")
     p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder, or folder of them per algorithm")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-        envs = list(jaxnav.SCENARIOS) if args.env == "all" else [args.env]
+        envs = list(jaxnav.SCENARIOS) if args.env == ["all"] else args.env
         for name in envs:
             jaxnav.make(name)
         unknown = [a for a in args.algos if a not in agents.ALGORITHMS]
