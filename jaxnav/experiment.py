@@ -140,8 +140,7 @@ def _drop_rows_after(path: str, episode: int) -> None:
 def export_policy(out_dir: str, config: RunConfig, ts: training.TrainState) -> str:
     """What acting needs, for every seed (`evaluation.policy_params`), into `out_dir/policy/`."""
     path = os.path.join(out_dir, "policy")
-    hp = config.hparams()
-    stacked = evaluation.policy_params(jax.device_get(ts.agent.params), hp)
+    stacked = evaluation.policy_params(jax.device_get(ts.agent.params), config.hparams())
     evaluation.save_policies(path, stacked, config.hp, config.algorithm,
                              {"episodes": int(ts.episode[0]), "seeds": config.seeds, "env": config.env})
     return path

@@ -1,0 +1,36 @@
+"""Export the policies of a run's latest checkpoint (e.g. of a run that was stopped early):
+
+    python scripts/export_policy.py results/runs/td3 results/policies/td3
+
+Writes OUT/policy.json and OUT/params.msgpack (actor + shared backbone, every seed); policy.json
+records how many episodes the policies were trained for.
+"""
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from jaxnav import evaluation  # noqa: E402
+from jaxnav.experiment import Run, RunConfig, load_checkpoint  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run")
+    parser.add_argument("out")
+    args = parser.parse_args()
+    with open(os.path.join(args.run, "config.json")) as f:
+        config = RunConfig(**json.load(f))
+    runner = Run(config)
+    ts = load_checkpoint(args.run, runner.initial_state())
+    episodes = int(ts.episode[0])
+    stacked = evaluation.policy_params(ts.agent.params, config.hparams())
+    evaluation.save_policies(args.out, stacked, config.hp, config.algorithm,
+                             {"episodes": episodes, "seeds": config.seeds, "env": config.env, "run": args.run})
+    print(f"exported {config.algorithm}, {config.seeds} seeds after {episodes} episodes to {args.out}")
+
+
+if __name__ == "__main__":
+    main()
