@@ -137,9 +137,8 @@ def _drop_rows_after(path: str, episode: int) -> None:
             writer.writerows(kept)
 
 
-def export_policy(out_dir: str, config: RunConfig, ts: training.TrainState) -> str:
-    """What acting needs, for every seed (`evaluation.policy_params`), into `out_dir/policy/`."""
-    path = os.path.join(out_dir, "policy")
+def export_policy(path: str, config: RunConfig, ts: training.TrainState) -> str:
+    """What acting needs, for every seed (`evaluation.policy_params`), into the folder `path`."""
     stacked = evaluation.policy_params(jax.device_get(ts.agent.params), config.hparams())
     evaluation.save_policies(path, stacked, config.hp, config.algorithm,
                              {"episodes": int(ts.episode[0]), "seeds": config.seeds, "env": config.env})
@@ -215,5 +214,5 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         log(f"episode {done:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
             f"eval goal {ev['goal_rate'].mean():.2f} collision {ev['collision_rate'].mean():.2f} "
             f"timeout {ev['timeout_rate'].mean():.2f} return {ev['return'].mean():8.1f}", flush=True)
-    export_policy(out_dir, config, ts)
+    export_policy(os.path.join(out_dir, "policy"), config, ts)
     return ts

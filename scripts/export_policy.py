@@ -12,8 +12,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from jaxnav import evaluation  # noqa: E402
-from jaxnav.experiment import Run, RunConfig, load_checkpoint  # noqa: E402
+from jaxnav.experiment import Run, RunConfig, export_policy, load_checkpoint  # noqa: E402
 
 
 def main() -> None:
@@ -25,11 +24,8 @@ def main() -> None:
         config = RunConfig(**json.load(f))
     runner = Run(config)
     ts = load_checkpoint(args.run, runner.initial_state())
-    episodes = int(ts.episode[0])
-    stacked = evaluation.policy_params(ts.agent.params, config.hparams())
-    evaluation.save_policies(args.out, stacked, config.hp, config.algorithm,
-                             {"episodes": episodes, "seeds": config.seeds, "env": config.env, "run": args.run})
-    print(f"exported {config.algorithm}, {config.seeds} seeds after {episodes} episodes to {args.out}")
+    export_policy(args.out, config, ts)
+    print(f"exported {config.algorithm}, {config.seeds} seeds after {int(ts.episode[0])} episodes to {args.out}")
 
 
 if __name__ == "__main__":
