@@ -31,6 +31,33 @@ LOG_STD_MIN = math.log(1e-3)
 LOG_STD_MAX = 2.0
 
 
+def orthogonal_init(key: jax.Array, shape: Sequence[int], dtype=jnp.float32) -> jax.Array:
+    """The same Haar-random orthogonal matrix as ``jax.nn.initializers.orthogonal()`` (flax's LSTM
+    recurrent init), by Gram-Schmidt instead of LAPACK QR.
+
+    Why: under ``jax.vmap(agents.init)`` the QR becomes jaxlib's batched LAPACK kernel, which
+    waits on the CPU thread pool it runs in; with two cores and two such kernels in flight the
+    process deadlocks (all threads in futex waits, seen with jax 0.10.2). Gram-Schmidt is a
+    handful of matmuls, so a vmapped init is plain XLA. Classical Gram-Schmidt applied twice is
+    orthogonal to float32 precision and, like QR with ``sign(diag R)`` fixed, unique.
+
+    ``shape``: ``(..., n_cols)``; columns are orthonormal if ``prod(shape[:-1]) >= n_cols``, else rows.
+    """
+    n_rows, n_cols = math.prod(shape[:-1]), shape[-1]
+    tall, short = max(n_rows, n_cols), min(n_rows, n_cols)
+    z = jax.random.normal(key, (tall, short), dtype)
+    index = jnp.arange(short)
+
+    def column(j, q):
+        v = jax.lax.dynamic_index_in_dim(z, j, axis=1, keepdims=False)
+        for _ in range(2):  # "twice is enough" (Kahan-Parlett) restores orthogonality
+            v = v - q @ jnp.where(index < j, q.T @ v, 0.0)
+        return jax.lax.dynamic_update_index_in_dim(q, v / jnp.linalg.norm(v), j, axis=1)
+
+    q = jax.lax.fori_loop(0, short, column, jnp.zeros_like(z))
+    return (q.T if n_rows < n_cols else q).reshape(shape)
+
+
 class MLP(nn.Module):
     """Dense layers with LeakyReLU after each hidden layer; optional linear output layer.
 
@@ -71,7 +98,7 @@ class Backbone(nn.Module):
         b, h, d = window.shape
         rows = mlp(window.reshape(b * h, d))  # per-row features on the (B*H, obs_dim) reshape
         seq = rows.reshape(b, h, rows.shape[-1])  # (B, H, feature)
-        cell = nn.OptimizedLSTMCell(self.lstm_size, name="lstm")
+        cell = nn.OptimizedLSTMCell(self.lstm_size, recurrent_kernel_init=orthogonal_init, name="lstm")
         outputs = nn.RNN(cell)(seq)  # (B, H, lstm_size), zero initial carry
         return outputs[:, -1, :]  # final hidden state
 

@@ -114,3 +114,45 @@ def test_sample_tanh_gaussian_log_prob_consistent():
         axis=-1,
     )
     np.testing.assert_allclose(logp, naive, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("shape", [(64, 64), (64, 256), (256, 64), (3, 5, 7)])
+def test_orthogonal_init_equals_jax_orthogonal(shape):
+    for seed in range(3):
+        key = jax.random.PRNGKey(seed)
+        q = np.asarray(networks.orthogonal_init(key, shape), np.float64).reshape(-1, shape[-1])
+        ref = np.asarray(jax.nn.initializers.orthogonal()(key, shape), np.float64).reshape(-1, shape[-1])
+        np.testing.assert_allclose(q, ref, atol=1e-5)
+        gram = q.T @ q if q.shape[0] >= q.shape[1] else q @ q.T
+        np.testing.assert_allclose(gram, np.eye(len(gram)), atol=1e-5)
+
+
+def _primitives(jaxpr) -> set:
+    names = set()
+    for eqn in jaxpr.eqns:
+        names.add(eqn.primitive.name)
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, (tuple, list)) else (value,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    names |= _primitives(inner)
+    return names
+
+
+def test_vmapped_agent_init_uses_no_lapack_qr():
+    # jaxlib's batched LAPACK QR deadlocks a 2-core CPU when two run at once (see orthogonal_init).
+    from jaxnav import agents
+
+    hp = agents.HParams(algorithm="tao_td3")
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    names = _primitives(jax.make_jaxpr(jax.vmap(lambda k: agents.init(k, hp)))(keys).jaxpr)
+    assert not names & LAPACK_QR, names
+
+
+LAPACK_QR = {"qr", "geqrf", "geqp3", "householder_product"}
+
+
+def test_primitive_scan_sees_jax_qr():
+    # The check above would catch flax's default recurrent init.
+    names = _primitives(jax.make_jaxpr(lambda k: jax.nn.initializers.orthogonal()(k, (8, 8)))(jax.random.PRNGKey(0)).jaxpr)
+    assert names & LAPACK_QR
