@@ -24,16 +24,16 @@ def _parse_tuple(text: str) -> tuple[int, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"], help="algorithm")
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"], help="algorithm (default: tao_td3; all: the three in turn)")
     p.add_argument("--seeds", type=int, default=10, help="seeds trained together under vmap (paper: 10)")
     p.add_argument("--episodes", type=int, default=10_000, help="episodes per seed (paper: 10,000)")
-    p.add_argument("--env", default="training", help="training scenario (Table I)")
+    p.add_argument("--env", default="training", help="training scenario (Table I; default: training)")
     p.add_argument("--out", default=None, help="run folder (default results/runs/ALGO-TIMESTAMP)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--eval-every", type=int, default=100, help="episodes between evaluations (paper: 100)")
     p.add_argument("--eval-episodes", type=int, default=30, help="maps per evaluation (paper: 30)")
-    p.add_argument("--seed", type=int, default=0, help="base PRNG seed")
+    p.add_argument("--seed", type=int, default=0, help="base PRNG seed; seed i uses fold_in(PRNGKey(SEED), i) (default: 0)")
     hp = p.add_argument_group("hyperparameters (defaults: the paper's Table III / SPEC §7)")
     for field in dataclasses.fields(agents.HParams):
         if field.name in _SKIP:
@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
         default = getattr(_DEFAULT_HP, field.name)
         kind = _FLAG_TYPES.get(field.name) or (_parse_tuple if isinstance(default, tuple) else type(default))
         hp.add_argument("--" + field.name.replace("_", "-"), type=kind, default=None, dest="hp_" + field.name, metavar=field.name.upper(),
-                        help=f"(default {default})")
+                        help=f"{field.metadata['doc']}; default: {default}")
     return p
 
 

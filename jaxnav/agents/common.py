@@ -35,8 +35,9 @@ ALGORITHMS = ("tao_td3", "td3", "sac")
 BACKBONES = ("shared", "separate")
 
 
-def _static(default):
-    return struct.field(pytree_node=False, default=default)
+def _static(default, doc: str):
+    """A static field; ``doc`` (with the value's source: paper, spec or ours) feeds ``--help``."""
+    return struct.field(pytree_node=False, default=default, metadata={"doc": doc})
 
 
 @struct.dataclass
@@ -47,39 +48,39 @@ class HParams:
     ``jit``/``vmap``/``scan`` or closed over. Invalid values raise ``ValueError``.
     """
 
-    algorithm: str = _static("tao_td3")  # "tao_td3" | "td3" | "sac"
-    backbone: str = _static("shared")  # "shared" | "separate" (ours: see module doc)
+    algorithm: str = _static("tao_td3", "'tao_td3' | 'td3' | 'sac'")
+    backbone: str = _static("shared", "'shared': one backbone trained by the critic, the actor reads it through stop_gradient; 'separate': one each (ours, SPEC §6)")
     # --- sizes
-    obs_dim: int = _static(23)  # 3 + B observation entries
-    action_dim: int = _static(2)  # (v, omega) in [-1, 1]^2
-    history: int = _static(20)  # TAO window length H (paper: 20)
-    feature_sizes: Tuple[int, ...] = _static((128, 64))  # per-row feature MLP (paper)
-    lstm_size: int = _static(64)  # LSTM hidden size (ours)
-    head_sizes: Tuple[int, ...] = _static((400, 300))  # actor and critic head MLPs (paper)
-    negative_slope: float = _static(0.01)  # LeakyReLU slope (ours: flax default)
+    obs_dim: int = _static(23, "3 + B observation entries")
+    action_dim: int = _static(2, "(v, omega) in [-1, 1]^2")
+    history: int = _static(20, "TAO window length H (paper: 20)")
+    feature_sizes: Tuple[int, ...] = _static((128, 64), "per-row feature MLP (paper)")
+    lstm_size: int = _static(64, "LSTM hidden size (ours)")
+    head_sizes: Tuple[int, ...] = _static((400, 300), "actor and critic head MLPs (paper)")
+    negative_slope: float = _static(0.01, "LeakyReLU slope (ours: flax default)")
     # --- Table III, common
-    actor_lr: float = _static(1e-4)  # actor learning rate (paper)
-    critic_lr: float = _static(1e-4)  # critic learning rate (paper)
-    weight_decay: float = _static(0.01)  # AdamW decoupled weight decay (ours)
-    batch_size: int = _static(64)  # mini-batch size (paper)
-    replay_capacity: int = _static(50_000)  # replay capacity in transitions (paper)
-    replay_extra_slots: Optional[int] = _static(None)  # None: replay.default_extra_slots (ours)
-    critic_updates: int = _static(10)  # critic updates per episode (paper)
-    actor_updates: int = _static(5)  # actor updates per episode (paper); delay = 10 / 5 = 2
-    gamma: float = _static(0.99)  # discount (paper)
-    tau: float = _static(0.005)  # soft-update coefficient, after each actor update (paper)
-    max_episode_steps: int = _static(300)  # max episode duration (paper)
+    actor_lr: float = _static(1e-4, "actor learning rate (paper)")
+    critic_lr: float = _static(1e-4, "critic learning rate (paper)")
+    weight_decay: float = _static(0.01, "AdamW decoupled weight decay (ours)")
+    batch_size: int = _static(64, "mini-batch size (paper)")
+    replay_capacity: int = _static(50_000, "replay capacity in transitions (paper)")
+    replay_extra_slots: Optional[int] = _static(None, "None: replay.default_extra_slots (ours)")
+    critic_updates: int = _static(10, "critic updates per episode (paper)")
+    actor_updates: int = _static(5, "actor updates per episode (paper); delay = 10 / 5 = 2")
+    gamma: float = _static(0.99, "discount (paper)")
+    tau: float = _static(0.005, "soft-update coefficient, after each actor update (paper)")
+    max_episode_steps: int = _static(300, "max episode duration (paper)")
     # --- Table III, TD3 / TAO-TD3
-    exploration_std: float = _static(0.15)  # policy (exploration) noise std (paper)
-    exploration_clip: float = _static(0.5)  # exploration noise clip (ours)
-    target_noise_std: float = _static(0.2)  # target policy smoothing std (ours: TD3 default)
-    target_noise_clip: float = _static(0.5)  # target policy smoothing clip (ours: TD3 default)
+    exploration_std: float = _static(0.15, "policy (exploration) noise std (paper)")
+    exploration_clip: float = _static(0.5, "exploration noise clip (ours)")
+    target_noise_std: float = _static(0.2, "target policy smoothing std (ours: TD3 default)")
+    target_noise_clip: float = _static(0.5, "target policy smoothing clip (ours: TD3 default)")
     # --- Table III, SAC
-    alpha_lr: float = _static(1e-4)  # temperature learning rate (paper), plain Adam (ours)
-    target_entropy: Optional[float] = _static(None)  # None: -action_dim = -2 (spec)
-    init_log_alpha: float = _static(0.0)  # initial temperature alpha = 1 (ours)
-    log_std_min: float = _static(math.log(1e-3))  # log-std clip, lower (paper: 1e-3)
-    log_std_max: float = _static(2.0)  # log-std clip, upper (ours)
+    alpha_lr: float = _static(1e-4, "temperature learning rate (paper), plain Adam (ours)")
+    target_entropy: Optional[float] = _static(None, "None: -action_dim = -2 (spec)")
+    init_log_alpha: float = _static(0.0, "initial temperature alpha = 1 (ours)")
+    log_std_min: float = _static(math.log(1e-3), "log-std clip, lower (paper: 1e-3)")
+    log_std_max: float = _static(2.0, "log-std clip, upper (ours)")
 
     def __post_init__(self):
         _validate(self)
