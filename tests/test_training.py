@@ -91,6 +91,22 @@ def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
     assert args.hp_target_entropy == -1.5
 
 
+def test_cli_help_shows_every_hyperparameter_with_its_default():
+    import dataclasses
+
+    import train
+
+    text = " ".join(train.build_parser().format_help().split())
+    for field in dataclasses.fields(agents.HParams):
+        if field.name in train._SKIP:
+            continue
+        flag = "--" + field.name.replace("_", "-")
+        assert f"{flag} " in text, flag
+        assert f"default: {field.default}" in text, field.name
+    assert "(paper: 20); default: 20" in text  # --history
+    assert "(default: None)" not in text
+
+
 def test_seed_axis_sharded_over_two_devices_equals_one_device():
     import subprocess
     import sys
