@@ -113,6 +113,17 @@ class NavEnv:
         self.max_vertices = max_vertices
         self.placement_tries = placement_tries
 
+    def _config(self) -> tuple:
+        return (self.num_beams, self.beam_groups, self.max_obstacles, self.max_vertices, self.placement_tries)
+
+    # Equal sizes make equal environments, so an env can be a static `jit` argument and every
+    # scenario (they differ only in EnvParams) reuses one compiled program.
+    def __eq__(self, other) -> bool:
+        return type(other) is type(self) and other._config() == self._config()
+
+    def __hash__(self) -> int:
+        return hash(self._config())
+
     # ----------------------------------------------------------------- gymnax interface
     @property
     def name(self) -> str:

@@ -8,6 +8,7 @@ seed and i alone, so every algorithm and every training seed meets the same epis
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from jaxnav import agents
+from jaxnav import agents, tao
 from jaxnav.env import EnvParams, NavEnv
 from jaxnav.training import Episode, run_episode
 
@@ -142,15 +143,71 @@ def policy_fn(hp: agents.HParams, params: dict):
     return lambda window, key: agents.act(params, window, key, False, hp)
 
 
+def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
+                    slots: int) -> dict:
+    """The episodes of `keys` (E, 2), `slots` at a time, each slot starting the next episode as
+    soon as its own ends -> per-episode metrics (see `episode_metrics`), arrays (E,).
+
+    Same episodes, key for key, as `rollouts` (tested), but a batch of episodes no longer waits
+    for its slowest one: the loop runs about sum(lengths) / slots steps (plus one tail) instead
+    of max_steps per batch, and keeps no per-step buffers. Every episode's start (map sampling)
+    is computed once up front, `slots` at a time; a slot that frees up gathers the next one.
+    """
+    E = keys.shape[0]
+    S = min(slots, E)
+    split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
+    starts = jax.lax.map(lambda k: env.reset_env(k, params), split[:, 0], batch_size=S)  # (E, ...)
+
+    def start(idx):  # (S,) episode indices -> fresh slots
+        obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
+        return dict(state=state, window=jax.vmap(lambda o: tao.init_window(o, history))(obs0),
+                    key=split[jnp.minimum(idx, E - 1), 1], idx=idx,
+                    length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
+
+    out = dict(goal=jnp.zeros(E + 1, bool), collision=jnp.zeros(E + 1, bool),
+               length=jnp.zeros(E + 1, jnp.int32), path_length=jnp.zeros(E + 1), ret=jnp.zeros(E + 1))
+
+    def step(carry):
+        slot, out, next_idx = carry
+        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2)
+        action = jax.vmap(policy)(slot["window"], chain[:, 1])
+        obs, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
+            chain[:, 2], slot["state"], action, params)
+        length, ret = slot["length"] + 1, slot["ret"] + reward
+        path = slot["path"] + jnp.linalg.norm(new.pos - slot["state"].pos, axis=-1)
+        ended = done & (slot["idx"] < E)
+        dest = jnp.where(ended, slot["idx"], E)  # row E collects what is not an ended episode
+        out = dict(goal=out["goal"].at[dest].set(info["goal"]),
+                   collision=out["collision"].at[dest].set(info["collision"]),
+                   length=out["length"].at[dest].set(length), path_length=out["path_length"].at[dest].set(path),
+                   ret=out["ret"].at[dest].set(ret))
+        # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
+        idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
+        going = dict(state=new, window=jax.vmap(tao.push_window)(slot["window"], obs), key=chain[:, 0],
+                     idx=idx, length=length, ret=ret, path=path)
+        pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
+        return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
+
+    carry = (start(jnp.arange(S)), out, jnp.int32(S))
+    _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["idx"] < E), step, carry)
+    out = {k: v[:E] for k, v in out.items()}
+    return {"goal": out["goal"], "collision": out["collision"], "timeout": ~out["goal"] & ~out["collision"],
+            "length": out["length"], "path_length": out["path_length"], "return": out["ret"]}
+
+
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
-             chunk: int = 500) -> dict:
+             slots: int = 500) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
 
-    Episodes run `chunk` at a time (vmapped over seeds and episodes) to bound memory."""
-    run = jax.jit(jax.vmap(lambda p, k: episode_metrics(rollouts(env, params, policy_fn(hp, p), k, hp.history)),
-                           in_axes=(0, None)))
-    parts = [jax.device_get(run(stacked, keys[i:i + chunk])) for i in range(0, len(keys), chunk)]
-    return {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}
+    Vmapped over seeds; each seed runs its episodes through `slots` parallel slots
+    (`stream_episodes`), which bounds memory and keeps every slot busy. The scenario is a traced
+    argument: all five share one compiled program per (env sizes, hp, slots, E)."""
+    return {k: np.asarray(v) for k, v in jax.device_get(_evaluate(stacked, params, keys, env, hp, slots)).items()}
+
+
+@functools.partial(jax.jit, static_argnames=("env", "hp", "slots"))
+def _evaluate(stacked, params, keys, env, hp, slots):
+    return jax.vmap(lambda p: stream_episodes(env, params, policy_fn(hp, p), keys, hp.history, slots))(stacked)
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200) -> float:

@@ -63,7 +63,7 @@ def test_metrics_equal_a_plain_python_loop_over_the_same_episodes():
     stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(
         jax.random.split(jax.random.PRNGKey(2), 2))
     keys = evaluation.episode_keys(7, 5)
-    per_ep = evaluation.evaluate(env, params, hp, stacked, keys, chunk=3)  # 2 chunks: 3 + 2
+    per_ep = evaluation.evaluate(env, params, hp, stacked, keys, slots=2)  # slots refill 3 times
     step = jax.jit(lambda k, s, a: env.step_env(k, s, a, params))
     reset = jax.jit(lambda k: env.reset_env(k, params))
     for s in range(2):
@@ -92,6 +92,31 @@ def test_metrics_equal_a_plain_python_loop_over_the_same_episodes():
     np.testing.assert_allclose(m["return"], per_ep["return"].mean(1))
 
 
+def steer(window, key):  # reads the window, no matmul: bit-for-bit the same at any batch size
+    beams = window[-1, 3:]
+    return jnp.array([0.6, jnp.tanh(3.0 * (beams[:10].mean() - beams[10:].mean()))])
+
+
+@pytest.mark.parametrize("algo", ["steer", "td3", "tao_td3"])
+def test_streamed_slots_replay_the_batched_rollouts_episode_for_episode(algo):
+    env, params = jaxnav.make("dynamic", max_steps=60)
+    if algo == "steer":
+        hp, pol, tol = agents.HParams(algorithm="td3", history=4, max_episode_steps=60), steer, 1e-5
+    else:
+        hp = agents.HParams(algorithm=algo, history=4, max_episode_steps=60)
+        pol = evaluation.policy_fn(hp, agents.init(jax.random.PRNGKey(5), hp).params)
+        tol = 1e-2  # matmuls at batch 7 vs 40 round differently; trajectories drift by that much
+    keys = evaluation.episode_keys(11, 40)
+    eps = jax.jit(lambda k: evaluation.rollouts(env, params, pol, k, hp.history))(keys)
+    want = jax.device_get(evaluation.episode_metrics(eps))
+    got = jax.device_get(jax.jit(lambda k: evaluation.stream_episodes(env, params, pol, k, hp.history, 7))(keys))
+    assert len(set(want["length"].tolist())) > 5  # episodes of many lengths, so slots refill out of step
+    for name in ("goal", "collision", "timeout", "length"):
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    for name in ("path_length", "return"):
+        np.testing.assert_allclose(got[name], want[name], rtol=tol, atol=tol, err_msg=name)
+
+
 def test_across_seeds_interval():
     s = evaluation.across_seeds(np.array([0.8, 0.9, 1.0, np.nan]))
     assert s["n"] == 3 and abs(s["mean"] - 0.9) < 1e-12
@@ -106,7 +131,10 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
         jax.random.split(jax.random.PRNGKey(0), 2))
     evaluation.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
     out = tmp_path / "out"
-    assert eval_cli.main(["--episodes", "4", "--env", "static1", "--policies", str(tmp_path / "pol"), "--out", str(out), "--latency"]) == 0
+    compiled = evaluation._evaluate._cache_size()
+    assert eval_cli.main(["--episodes", "4", "--env", "static1", "dynamic", "--policies", str(tmp_path / "pol"),
+                          "--out", str(out), "--latency"]) == 0
+    assert evaluation._evaluate._cache_size() == compiled + 1  # both scenarios share one program
     report = json.loads((out / "eval.json").read_text())
     res = report["results"]["static1"]["td3"]
     assert len(res["per_seed"]["goal_rate"]) == 2
@@ -114,7 +142,7 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     for s in range(2):
         total = sum(res["per_seed"][m][s] for m in ("goal_rate", "collision_rate", "timeout_rate"))
         assert abs(total - 1.0) < 1e-9
-    assert (out / "eval.csv").read_text().count("\n") == 3
+    assert (out / "eval.csv").read_text().count("\n") == 5  # header + 2 scenarios x 2 seeds
     pol = str(tmp_path / "pol")
     assert eval_cli.main(["--policies", str(tmp_path / "missing")]) == 2
     assert eval_cli.main(["--policies", pol, "--env", "mars"]) == 2
