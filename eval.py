@@ -77,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"no trained policies for {', '.join(args.algos)} in {args.policies!r}. Train them with "
                 "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
                 "or copy each run's policy/ folder to results/policies/<algo>/")
+        missing = [a for a in args.algos if a not in found]
+        if missing:
+            print(f"note: no policies for {', '.join(missing)} in {args.policies!r} (train them with "
+                  f"`python train.py --algo {missing[0]} --seeds 10`); evaluating {', '.join(found)}", file=sys.stderr)
         loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
