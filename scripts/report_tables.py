@@ -1,0 +1,96 @@
+"""The report's tables, as markdown, from committed outputs:
+
+    python scripts/report_tables.py --eval results/eval/eval.json --runs results/runs/td3 results/runs/sac
+
+* end of training (SPEC §9): per run, the goal, collision and timeout rates of the last `--last`
+  in-training evaluations (30 `training` maps each, every seed), mean across seeds ± the 95%
+  interval of the per-seed means, beside the paper's values;
+* Monte Carlo: one table per metric, scenarios by algorithm, mean across seeds ± 95% interval,
+  with the best algorithm of each scenario in bold where its interval does not overlap the rest.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from jaxnav.evaluation import METRICS, across_seeds  # noqa: E402
+
+PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}
+LOWER_IS_BETTER = {"collision_rate", "timeout_rate", "time_to_goal", "path_length"}
+NO_BEST = {"path_length"}  # shorter is not better when it comes with fewer successes
+
+
+def end_of_training(run: str, last: int) -> tuple[str, dict]:
+    with open(os.path.join(run, "config.json")) as f:
+        algo = json.load(f)["algorithm"]
+    with open(os.path.join(run, "metrics.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    episodes = sorted({int(r["episode"]) for r in rows})[-last:]
+    out = {}
+    for metric in ("goal_rate", "collision_rate", "timeout_rate"):
+        seeds = sorted({int(r["seed"]) for r in rows})
+        per_seed = [np.mean([float(r[metric]) for r in rows if int(r["seed"]) == s and int(r["episode"]) in episodes])
+                    for s in seeds]
+        out[metric] = across_seeds(np.array(per_seed))
+    out["episodes"] = (episodes[0], episodes[-1])
+    return algo, out
+
+
+def fmt(s: dict, digits: int = 3) -> str:
+    if s["n"] == 0:
+        return "–"
+    ci = "" if not np.isfinite(s["ci95"]) else f" ± {s['ci95']:.{digits}f}"
+    return f"{s['mean']:.{digits}f}{ci}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--eval", help="eval.json written by eval.py")
+    ap.add_argument("--runs", nargs="*", default=[], help="run folders (metrics.csv, config.json)")
+    ap.add_argument("--last", type=int, default=5, help="in-training evaluations averaged for 'end of training'")
+    args = ap.parse_args()
+
+    if args.runs:
+        print(f"### End of training (last {args.last} evaluations, 30 maps each)\n")
+        print("| algorithm | episodes | goal | collision | timeout | paper goal / collision |")
+        print("|---|---|---|---|---|---|")
+        for run in args.runs:
+            algo, r = end_of_training(run, args.last)
+            print(f"| {algo} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
+                  f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
+        print()
+    if args.eval:
+        with open(args.eval) as f:
+            report = json.load(f)
+        envs = list(report["results"])
+        algos = [a for a in ("tao_td3", "td3", "sac") if any(a in report["results"][e] for e in envs)]
+        print(f"### Monte Carlo: {report['episodes']} episodes per scenario, evaluation seed {report['seed']}\n")
+        for metric in METRICS:
+            print(f"**{metric}**" + (" (over successful episodes)" if metric in ("velocity", "time_to_goal", "path_length") else ""))
+            print()
+            print("| scenario | " + " | ".join(algos) + " |")
+            print("|---|" + "---|" * len(algos))
+            for e in envs:
+                cells = {a: report["results"][e][a]["summary"][metric] for a in algos if a in report["results"][e]}
+                best = None
+                if metric not in NO_BEST and len(cells) > 1:
+                    sign = -1 if metric in LOWER_IS_BETTER else 1
+                    order = sorted(cells, key=lambda a: -sign * cells[a]["mean"])
+                    top, rest = cells[order[0]], [cells[a] for a in order[1:]]
+                    lo, hi = top["mean"] - top["ci95"], top["mean"] + top["ci95"]
+                    if all((r["mean"] + r["ci95"] < lo) if sign > 0 else (r["mean"] - r["ci95"] > hi) for r in rest):
+                        best = order[0]
+                row = [(f"**{fmt(cells[a])}**" if a == best else fmt(cells[a])) if a in cells else "–" for a in algos]
+                print(f"| {e} | " + " | ".join(row) + " |")
+            print()
+
+
+if __name__ == "__main__":
+    main()
