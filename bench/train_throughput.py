@@ -16,6 +16,9 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# As train.py: one host device per core, seeds sharded over them. Compare with one device by
+# running with XLA_FLAGS=--xla_force_host_platform_device_count=1.
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -77,17 +80,19 @@ def main() -> None:
 
     env, params = jaxnav.make("training")
     peak = matmul_peak(args.repeats)
+    sharding = training.seed_sharding(args.seeds)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
-          f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s; {args.seeds} seeds")
+          f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s (one device); {args.seeds} seeds over "
+          f"{sharding.mesh.size} device(s)")
     print(f"{'algo':>8} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
           f"{'update GFLOP/s':>15} {'% of peak':>9}")
     for algo in args.algos:
         hp = agents.HParams(algorithm=algo)
         tr = training.make_train(hp, env, params)
-        ts = jax.vmap(tr.init)(jax.random.split(jax.random.PRNGKey(0), args.seeds))
+        ts = jax.jit(jax.vmap(tr.init))(jax.device_put(jax.random.split(jax.random.PRNGKey(0), args.seeds), sharding))
         chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)
         ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
-        keys = jax.random.split(jax.random.PRNGKey(1), args.seeds)
+        keys = jax.device_put(jax.random.split(jax.random.PRNGKey(1), args.seeds), sharding)
 
         roll = jax.jit(jax.vmap(lambda p, k: tr.rollout(p, k, params, True)))
         t_roll = median_time(roll, ts.agent.params, keys, repeats=args.repeats)

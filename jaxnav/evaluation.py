@@ -20,7 +20,7 @@ from flax import serialization
 
 from jaxnav import agents, tao
 from jaxnav.env import EnvParams, NavEnv
-from jaxnav.training import Episode, run_episode
+from jaxnav.training import Episode, run_episode, seed_sharding
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
 
@@ -196,12 +196,15 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
 
 
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
-             slots: int = 500) -> dict:
+             slots: int = 500, devices=None) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
 
-    Vmapped over seeds; each seed runs its episodes through `slots` parallel slots
-    (`stream_episodes`), which bounds memory and keeps every slot busy. The scenario is a traced
-    argument: all five share one compiled program per (env sizes, hp, slots, E)."""
+    Vmapped over seeds, and the seeds are sharded over `devices` (default: all local ones, as
+    in training); each seed runs its episodes through `slots` parallel slots (`stream_episodes`),
+    which bounds memory and keeps every slot busy. The scenario is a traced argument: all five
+    share one compiled program per (env sizes, hp, slots, E)."""
+    seeds = jax.tree.leaves(stacked)[0].shape[0]
+    stacked = jax.device_put(stacked, seed_sharding(seeds, devices))
     return {k: np.asarray(v) for k, v in jax.device_get(_evaluate(stacked, params, keys, env, hp, slots)).items()}
 
 

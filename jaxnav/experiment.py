@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import jaxnav
 from jaxnav import agents, evaluation, training
@@ -59,21 +58,13 @@ def seed_keys(config: RunConfig) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(config.seeds))
 
 
-def seed_sharding(seeds: int, devices=None) -> NamedSharding:
-    """Shard the leading (seed) axis over the most local devices that divide `seeds`; on one
-    device this is plain vmap. XLA's SPMD partitioner then runs each device's seeds locally."""
-    devices = jax.local_devices() if devices is None else list(devices)
-    n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
-    return NamedSharding(Mesh(np.array(devices[:n]), ("seed",)), PartitionSpec("seed"))
-
-
 class Run:
     """Compiled functions for one config, shared by training, resuming and tests."""
 
     def __init__(self, config: RunConfig, devices=None):
         config.validate()
         self.config = config
-        self.sharding = seed_sharding(config.seeds, devices)
+        self.sharding = training.seed_sharding(config.seeds, devices)
         self.hp = config.hparams()
         env, params = jaxnav.make(config.env)
         _, eval_params = jaxnav.make("training")

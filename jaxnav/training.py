@@ -16,7 +16,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxnav import agents, replay, tao
 from jaxnav.env import EnvParams, NavEnv
@@ -85,6 +87,14 @@ def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, histor
 
     carry = (ep, state, tao.init_window(obs0, history), key, jnp.bool_(False))
     return jax.lax.while_loop(lambda c: ~c[-1], body, carry)[0]
+
+
+def seed_sharding(seeds: int, devices=None) -> NamedSharding:
+    """Shard the leading (seed) axis over the most local devices that divide `seeds`; on one
+    device this is plain vmap. XLA's SPMD partitioner then runs each device's seeds locally."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
+    return NamedSharding(Mesh(np.array(devices[:n]), ("seed",)), PartitionSpec("seed"))
 
 
 class Trainer(NamedTuple):

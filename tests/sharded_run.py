@@ -1,5 +1,6 @@
 """Run by test_training.py in a fresh process with two forced host devices: a run with its seeds
-sharded over both devices must give exactly the parameters of the same run on one device."""
+sharded over both devices must give exactly the parameters of the same run on one device, and
+its evaluation the same metrics."""
 import os
 import sys
 import tempfile
@@ -23,4 +24,17 @@ with tempfile.TemporaryDirectory() as tmp:
 jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), sharded.agent.params, single.agent.params)
 leaf = jax.tree.leaves(sharded.agent.params)[0]
 assert len(leaf.sharding.device_set) == 2, leaf.sharding
+
+# Evaluation shards the seeds the same way and gives the one-device metrics.
+import jaxnav  # noqa: E402
+from jaxnav import agents, evaluation  # noqa: E402
+
+hp = config.hparams()
+stacked = jax.vmap(lambda p: evaluation.policy_params(p, hp))(sharded.agent.params)
+env, params = jaxnav.make("dynamic")
+keys = evaluation.episode_keys(3, 6)
+two = evaluation.evaluate(env, params, hp, stacked, keys, slots=4)
+one = evaluation.evaluate(env, params, hp, stacked, keys, slots=4, devices=jax.local_devices()[:1])
+for name in two:
+    np.testing.assert_allclose(two[name], one[name], rtol=1e-5, atol=1e-5, err_msg=name)
 print("SHARDED-EQUAL")
