@@ -1,5 +1,7 @@
 """Learning curves (paper Fig. 3) from training runs' metrics.csv: mean across seeds and the
-10th-90th percentile band of goal rate, collision rate and return.
+10th-90th percentile band of goal rate, collision rate and return. `--smooth K` first averages
+each seed's curve over K consecutive evaluations (each one is only 30 maps, so a single seed's
+rate moves in steps of 1/30).
 
     python scripts/plot_learning_curves.py results/runs/td3 [results/runs/sac ...] --out results/figures/learning_curves.png
 """
@@ -33,16 +35,27 @@ def load(run_dir: str):
     return label, episodes, data
 
 
+def smooth(v: np.ndarray, k: int) -> np.ndarray:
+    """(K, seeds) -> trailing mean over the last k evaluations (fewer at the start)."""
+    c = np.cumsum(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0)
+    idx = np.arange(1, len(v) + 1)
+    lo = np.maximum(idx - k, 0)
+    return (c[idx] - c[lo]) / (idx - lo)[:, None]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+")
     parser.add_argument("--out", default="results/figures/learning_curves.png")
+    parser.add_argument("--smooth", type=int, default=1, help="evaluations per moving average (1: none)")
     args = parser.parse_args()
+    if args.smooth < 1:
+        parser.error(f"--smooth must be >= 1, got {args.smooth}")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for run in args.runs:
         label, ep, data = load(run)
         for ax, (metric, title) in zip(axes, PANELS):
-            v = data[metric]
+            v = smooth(data[metric], args.smooth)
             color = COLORS.get(label)
             ax.plot(ep, v.mean(1), color=color, label=f"{label} ({v.shape[1]} seeds)")
             ax.fill_between(ep, np.percentile(v, 10, axis=1), np.percentile(v, 90, axis=1), color=color, alpha=0.2)
@@ -51,7 +64,9 @@ def main() -> None:
     axes[0].legend()
     for ax in axes[:2]:
         ax.set_ylim(-0.02, 1.02)
-    fig.suptitle("Evaluation on 30 random training maps every 100 episodes (mean, 10th-90th percentile across seeds)")
+    window = f"; trailing mean of {args.smooth} evaluations" if args.smooth > 1 else ""
+    fig.suptitle("Evaluation on 30 random training maps every 100 episodes "
+                 f"(mean, 10th-90th percentile across seeds{window})")
     fig.tight_layout()
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     fig.savefig(args.out, dpi=110)
