@@ -1,13 +1,13 @@
-"""Monte Carlo evaluation speed: seconds for N episodes of one scenario for one policy, after
-compilation, and the projected time of the paper's whole protocol (3 algorithms x 10 seeds x
-5 scenarios x 3,000 episodes).
+"""Monte Carlo evaluation speed: seconds for N episodes of one scenario for one policy and for all
+of a folder's seeds at once (sharded over the host devices, as eval.py does), after compilation,
+and the projected time of the paper's whole protocol (3 algorithms x 10 seeds x 5 scenarios x
+3,000 episodes) from the all-seeds time.
 
     python bench/eval_throughput.py                        # 3,000 episodes, shipped policies
     python bench/eval_throughput.py --episodes 1000 --compare
 
 Episode lengths decide the cost, so trained policies are timed where `results/policies/ALGO`
-exists (seed 0 of the shipped ones); otherwise freshly initialised ones, which crash early and
-are flagged "untrained". `--compare` also times the previous scheme, batches of `--slots`
+exists; otherwise freshly initialised ones, which crash early and are flagged "untrained". `--compare` also times the previous scheme, batches of `--slots`
 episodes that each wait for their longest episode (`evaluation.rollouts`), in the same process.
 """
 from __future__ import annotations
@@ -17,6 +17,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")  # as eval.py
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -30,10 +31,10 @@ def load(algo: str, policies: str):
     path = os.path.join(policies, algo)
     if os.path.exists(os.path.join(path, "policy.json")):
         hp, stacked, _ = evaluation.load_policies(path)
-        return hp, jax.tree.map(lambda x: x[:1], stacked), "trained"
+        return hp, stacked, "trained"
     hp = agents.HParams(algorithm=algo)
-    one = evaluation.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
-    return hp, jax.tree.map(lambda x: x[None], one), "untrained"
+    keys = jax.random.split(jax.random.PRNGKey(0), 10)
+    return hp, jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(keys), "untrained"
 
 
 def main() -> None:
@@ -51,22 +52,27 @@ def main() -> None:
     keys = evaluation.episode_keys(0, args.episodes)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"{args.episodes} episodes of {args.env}, one seed, {args.slots} slots; medians of {args.repeats}")
-    print(f"{'algo':>8} {'policy':>9} {'mean len':>9} {'streamed s':>11} {'batched s':>10} {'protocol min':>13}")
+    print(f"{'algo':>8} {'policy':>9} {'mean len':>9} {'1 seed s':>9} {'batched s':>10} {'seeds':>6} "
+          f"{'all seeds s':>12} {'protocol min':>13}")
     total = 0.0
     for algo in args.algos:
-        hp, stacked, kind = load(algo, args.policies)
+        hp, every, kind = load(algo, args.policies)
+        stacked = jax.tree.map(lambda x: x[:1], every)
         run = lambda s: evaluation.evaluate(env, params, hp, s, keys, slots=args.slots)
         mean_len = float(np.mean(run(stacked)["length"]))
         t_stream = median_time(run, stacked, repeats=args.repeats)
+        n_seeds = jax.tree.leaves(every)[0].shape[0]
+        t_all = median_time(run, every, repeats=args.repeats)
         t_batch = float("nan")
         if args.compare:
             pol = evaluation.policy_fn(hp, jax.tree.map(lambda x: x[0], stacked))
             batched = jax.jit(lambda k: evaluation.episode_metrics(evaluation.rollouts(env, params, pol, k, hp.history)))
             chunks = [keys[i:i + args.slots] for i in range(0, len(keys), args.slots)]
             t_batch = median_time(lambda: [jax.block_until_ready(batched(c)) for c in chunks], repeats=args.repeats)
-        protocol = t_stream * 10 * 5 * 3000 / args.episodes / 60  # 10 seeds x 5 scenarios
+        protocol = t_all * 10 / n_seeds * 5 * 3000 / args.episodes / 60  # 10 seeds x 5 scenarios
         total += protocol
-        print(f"{algo:>8} {kind:>9} {mean_len:>9.1f} {t_stream:>11.2f} {t_batch:>10.2f} {protocol:>13.1f}", flush=True)
+        print(f"{algo:>8} {kind:>9} {mean_len:>9.1f} {t_stream:>9.2f} {t_batch:>10.2f} {n_seeds:>6} {t_all:>12.2f} "
+              f"{protocol:>13.1f}", flush=True)
     print(f"# whole protocol, projected from these: {total:.1f} min")
 
 
