@@ -5,21 +5,19 @@ OUT/eval.json and OUT/eval.csv (per seed and across seeds) and prints a table li
 """
 from __future__ import annotations
 
-import os
-
-# One XLA host device per core, so the seeds' shards run in parallel on a CPU (see train.py).
-os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
-
 import argparse
 import csv
 import json
+import os
 import sys
 import time
 
 import jax
 
 import jaxnav
-from jaxnav import agents, evaluation
+from jaxnav import agents, evaluation, training
+
+training.use_every_core()  # before any jax computation
 
 DEFAULT_POLICIES = os.path.join("results", "policies")
 

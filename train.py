@@ -4,20 +4,16 @@ Every hyperparameter is a flag with the paper's value as its default (see --help
 """
 from __future__ import annotations
 
-import os
-
-# One XLA host device per core, so that the seeds' shards run in parallel on a CPU-only machine
-# (XLA runs a program's many small ops on one thread; 1.6x per episode on 2 cores). Set before
-# jax is imported; an XLA_FLAGS of your own wins, and GPUs are used as usual.
-os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
-
 import argparse
 import dataclasses
+import os
 import sys
 import time
 
-from jaxnav import agents
+from jaxnav import agents, training
 from jaxnav.experiment import RunConfig, run
+
+training.use_every_core()  # before any jax computation
 
 _DEFAULT_HP = agents.HParams()
 _SKIP = {"algorithm", "obs_dim", "action_dim"}

@@ -7,8 +7,9 @@ and the projected time of the paper's whole protocol (3 algorithms x 10 seeds x 
     python bench/eval_throughput.py --episodes 1000 --compare
 
 Episode lengths decide the cost, so trained policies are timed where `results/policies/ALGO`
-exists; otherwise freshly initialised ones, which crash early and are flagged "untrained". `--compare` also times the previous scheme, batches of `--slots`
-episodes that each wait for their longest episode (`evaluation.rollouts`), in the same process.
+exists; otherwise freshly initialised ones, which crash early and are flagged "untrained".
+`--compare` also times one seed in the previous scheme, batches of `--slots` episodes that each
+wait for their longest episode (`evaluation.rollouts`), in the same process.
 """
 from __future__ import annotations
 
@@ -17,14 +18,15 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")  # as eval.py
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, evaluation  # noqa: E402
+from jaxnav import agents, evaluation, training  # noqa: E402
 from timing import median_time  # noqa: E402
+
+training.use_every_core()  # as eval.py
 
 
 def load(algo: str, policies: str):
@@ -51,7 +53,7 @@ def main() -> None:
     env, params = jaxnav.make(args.env)
     keys = evaluation.episode_keys(0, args.episodes)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
-          f"{args.episodes} episodes of {args.env}, one seed, {args.slots} slots; medians of {args.repeats}")
+          f"{args.episodes} episodes of {args.env}, {args.slots} slots; medians of {args.repeats}")
     print(f"{'algo':>8} {'policy':>9} {'mean len':>9} {'1 seed s':>9} {'batched s':>10} {'seeds':>6} "
           f"{'all seeds s':>12} {'protocol min':>13}")
     total = 0.0

@@ -16,9 +16,6 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# As train.py: one host device per core, seeds sharded over them. Compare with one device by
-# running with XLA_FLAGS=--xla_force_host_platform_device_count=1.
-os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -27,6 +24,10 @@ import numpy as np  # noqa: E402
 import jaxnav  # noqa: E402
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
 from jaxnav import agents, replay, training  # noqa: E402
+
+# As train.py: one host device per core, seeds sharded over them. Compare with one device by
+# running with XLA_FLAGS=--xla_force_host_platform_device_count=1.
+training.use_every_core()
 
 
 def matmul_peak(repeats: int) -> float:

@@ -12,6 +12,7 @@ runs until every seed's episode has ended.
 """
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import jax
@@ -87,6 +88,14 @@ def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, histor
 
     carry = (ep, state, tao.init_window(obs0, history), key, jnp.bool_(False))
     return jax.lax.while_loop(lambda c: ~c[-1], body, carry)[0]
+
+
+def use_every_core() -> None:
+    """Give XLA one host device per CPU core, so that `seed_sharding` runs the seeds' shards in
+    parallel (XLA runs one program's many small ops on one thread; `bench/train_throughput.py`
+    measures 1.7x for TD3 and 1.9x for TAO-TD3 updates on 2 cores). Takes effect only if called
+    before jax's first computation; an `XLA_FLAGS` of the user's own wins; GPUs are unaffected."""
+    os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
 
 
 def seed_sharding(seeds: int, devices=None) -> NamedSharding:

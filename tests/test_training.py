@@ -107,6 +107,21 @@ def test_cli_help_shows_every_hyperparameter_with_its_default():
     assert "(default: None)" not in text
 
 
+def test_cli_uses_one_host_device_per_core_unless_xla_flags_are_set():
+    import subprocess
+    import sys
+
+    probe = "import os, train, jax; print(jax.local_device_count(), os.cpu_count())"
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    got, cores = subprocess.run([sys.executable, "-c", probe], cwd=root, env=env, capture_output=True,
+                                text=True, check=True).stdout.split()[-2:]
+    assert got == cores
+    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"
+    out = subprocess.run([sys.executable, "-c", probe], cwd=root, env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split()[-2] == "1"  # the user's own XLA_FLAGS win
+
+
 def test_seed_axis_sharded_over_two_devices_equals_one_device():
     import subprocess
     import sys
