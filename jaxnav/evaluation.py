@@ -46,14 +46,12 @@ def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: i
 
 def episode_metrics(eps: Episode) -> dict:
     """Per-episode arrays (..., E): goal, collision, timeout, length (steps), path length, return."""
-    return {
-        "goal": eps.goal,
-        "collision": eps.collision,
-        "timeout": ~eps.goal & ~eps.collision,
-        "length": eps.length,
-        "path_length": eps.path_length,
-        "return": eps.ret,
-    }
+    return _outcomes(eps.goal, eps.collision, eps.length, eps.path_length, eps.ret)
+
+
+def _outcomes(goal, collision, length, path_length, ret) -> dict:
+    return {"goal": goal, "collision": collision, "timeout": ~goal & ~collision, "length": length,
+            "path_length": path_length, "return": ret}
 
 
 def seed_metrics(per_episode: dict, dt: float) -> dict:
@@ -190,9 +188,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
 
     carry = (start(jnp.arange(S)), out, jnp.int32(S))
     _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["idx"] < E), step, carry)
-    out = {k: v[:E] for k, v in out.items()}
-    return {"goal": out["goal"], "collision": out["collision"], "timeout": ~out["goal"] & ~out["collision"],
-            "length": out["length"], "path_length": out["path_length"], "return": out["ret"]}
+    return _outcomes(*(out[k][:E] for k in ("goal", "collision", "length", "path_length", "ret")))
 
 
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
