@@ -34,8 +34,8 @@ def end_of_training(run: str, last: int) -> tuple[str, dict]:
         rows = list(csv.DictReader(f))
     episodes = sorted({int(r["episode"]) for r in rows})[-last:]
     out = {}
+    seeds = sorted({int(r["seed"]) for r in rows})
     for metric in ("goal_rate", "collision_rate", "timeout_rate"):
-        seeds = sorted({int(r["seed"]) for r in rows})
         per_seed = [np.mean([float(r[metric]) for r in rows if int(r["seed"]) == s and int(r["episode"]) in episodes])
                     for s in seeds]
         out[metric] = across_seeds(np.array(per_seed))
