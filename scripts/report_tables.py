@@ -6,7 +6,8 @@
   in-training evaluations (30 `training` maps each, every seed), mean across seeds ± the 95%
   interval of the per-seed means, beside the paper's values;
 * Monte Carlo: one table per metric, scenarios by algorithm, mean across seeds ± 95% interval,
-  with the best algorithm of each scenario in bold where its interval does not overlap the rest.
+  with the best algorithm of each scenario in bold where its interval does not overlap the rest;
+* latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jaxnav.evaluation import METRICS, across_seeds  # noqa: E402
 
+PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
 PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}
 LOWER_IS_BETTER = {"collision_rate", "timeout_rate", "time_to_goal", "path_length"}
 NO_BEST = {"path_length"}  # shorter is not better when it comes with fewer successes
@@ -89,6 +91,13 @@ def main() -> None:
                         best = order[0]
                 row = [(f"**{fmt(cells[a])}**" if a == best else fmt(cells[a])) if a in cells else "–" for a in algos]
                 print(f"| {e} | " + " | ".join(row) + " |")
+            print()
+        if "latency_ms" in report:
+            print("### Latency per action, jitted and warm\n")
+            print("| algorithm | batch 1 (ms) | batch 1024 (µs per action) | paper (A100, batch not stated) |")
+            print("|---|---|---|---|")
+            for a, lat in report["latency_ms"].items():
+                print(f"| {a} | {lat['batch1']:.3f} | {lat['batch1024_per_action'] * 1e3:.2f} | {PAPER_LATENCY.get(a, '–')} |")
             print()
 
 
