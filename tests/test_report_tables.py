@@ -1,0 +1,66 @@
+"""scripts/report_tables.py: the report's numbers come from the committed files, and the bold
+'best' mark appears only where the intervals really separate."""
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from jaxnav.evaluation import METRICS, across_seeds
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _run(*args):
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "report_tables.py"), *args],
+                         capture_output=True, text=True, check=True)
+    return out.stdout
+
+
+def _row(text, heading, scenario):
+    block = text.split(f"**{heading}**")[1]
+    return next(line for line in block.splitlines() if line.startswith(f"| {scenario} |"))
+
+
+def test_monte_carlo_best_only_where_intervals_separate(tmp_path):
+    seeds = np.arange(10) / 1000
+    goal = {"tao_td3": {"a": 0.95 + seeds, "b": 0.90 + seeds}, "td3": {"a": 0.85 + seeds, "b": 0.90 + seeds[::-1]}}
+    results = {}
+    for env in ("a", "b"):
+        results[env] = {}
+        for algo in goal:
+            summary = {m: across_seeds(0.5 + seeds) for m in METRICS}
+            summary["goal_rate"] = across_seeds(goal[algo][env])
+            results[env][algo] = {"summary": summary}
+    report = {"episodes": 30, "seed": 0, "results": results,
+              "latency_ms": {"tao_td3": {"batch1": 0.125, "batch1024_per_action": 0.002}}}
+    path = tmp_path / "eval.json"
+    path.write_text(json.dumps(report))
+    text = _run("--eval", str(path))
+    assert _row(text, "goal_rate", "a") == f"| a | **{np.mean(goal['tao_td3']['a']):.3f} ± " \
+        f"{across_seeds(goal['tao_td3']['a'])['ci95']:.3f}** | {np.mean(goal['td3']['a']):.3f} ± " \
+        f"{across_seeds(goal['td3']['a'])['ci95']:.3f} |"
+    assert "**" not in _row(text, "goal_rate", "b")  # equal means: no winner
+    assert "**" not in _row(text, "collision_rate", "a")  # identical values: no winner
+    assert "| tao_td3 | 0.125 | 2.00 |" in text
+
+
+def test_end_of_training_averages_the_last_evaluations(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"algorithm": "td3"}))
+    with open(run / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["episode", "seed", "goal_rate", "collision_rate", "timeout_rate"])
+        w.writeheader()
+        for episode in (100, 200, 300):
+            for seed in range(3):
+                g = 0.0 if episode == 100 else 0.5 + 0.1 * seed + episode / 10000
+                w.writerow({"episode": episode, "seed": seed, "goal_rate": g, "collision_rate": 1 - g,
+                            "timeout_rate": 0.0})
+    text = _run("--runs", str(run), "--last", "2")
+    per_seed = np.array([0.5 + 0.1 * s + 0.025 for s in range(3)])
+    expected = across_seeds(per_seed)
+    line = next(line for line in text.splitlines() if line.startswith("| td3 |"))
+    assert line.startswith(f"| td3 | 200–300 | {expected['mean']:.3f} ± {expected['ci95']:.3f} |")
