@@ -7,6 +7,8 @@
   interval of the per-seed means, beside the paper's values;
 * Monte Carlo: one table per metric, scenarios by algorithm, mean across seeds ± 95% interval,
   with the best algorithm of each scenario in bold where its interval does not overlap the rest;
+* wall-clock of each run, segment by segment, from the progress lines of its `stdout.log` (the
+  output of train.py, copied beside the run's logs) where there is one;
 * latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
 """
 from __future__ import annotations
@@ -15,6 +17,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import sys
 
 import numpy as np
@@ -45,6 +48,23 @@ def end_of_training(run: str, last: int) -> tuple[str, dict]:
     return algo, out
 
 
+def wall_clock(log: str) -> list[tuple[int, int, float, str]]:
+    """(first episode, last episode, minutes, devices) of each uninterrupted stretch of a train.py
+    output. A progress line's ep/s is the rate since that stretch started, compilation included."""
+    segments = []
+    with open(log) as f:
+        for line in f:
+            if " seeds x " in line and " episodes on " in line:
+                start = re.search(r"resuming at episode (\d+)", line)
+                devices = re.search(r"sharded over (\d+) devices", line)
+                segments.append([int(start.group(1)) if start else 0, None, None,
+                                 devices.group(1) if devices else "1"])
+            progress = re.match(r"episode\s+(\d+)/\d+\s+([\d.]+) ep/s", line)
+            if progress and segments:
+                segments[-1][1], segments[-1][2] = int(progress.group(1)), float(progress.group(2))
+    return [(a, b, (b - a) / rate / 60, d) for a, b, rate, d in segments if b is not None]
+
+
 def fmt(s: dict, digits: int = 3) -> str:
     if s["n"] == 0:
         return "–"
@@ -68,6 +88,19 @@ def main() -> None:
             print(f"| {algo} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
                   f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
         print()
+        logs = [(run, os.path.join(run, "stdout.log")) for run in args.runs]
+        logs = [(run, log) for run, log in logs if os.path.exists(log)]
+        if logs:
+            print("### Wall-clock (from each run's stdout.log)\n")
+            print("| run | episodes | minutes | XLA devices |")
+            print("|---|---|---|---|")
+            for run, log in logs:
+                segments = wall_clock(log)
+                for a, b, minutes, devices in segments:
+                    print(f"| {os.path.basename(run)} | {a}–{b} | {minutes:.1f} | {devices} |")
+                total = sum(m for _, _, m, _ in segments)
+                print(f"| {os.path.basename(run)} | **total** | **{total:.1f}** | |")
+            print()
     if args.eval:
         with open(args.eval) as f:
             report = json.load(f)

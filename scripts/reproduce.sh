@@ -2,7 +2,8 @@
 # Every file under results/ from scratch, in order: bash scripts/reproduce.sh [RUNS_DIR]
 #
 # RUNS_DIR (default results/runs) receives the three training runs with their checkpoints
-# (about 120 MB each); only config.json, metrics.csv and train_log.csv are committed. Training is
+# (about 120 MB each); only config.json, metrics.csv, train_log.csv and stdout.log (train.py's
+# progress lines, from which report_tables.py reads the wall-clock) are committed. Training is
 # resumable: rerunning this script continues an interrupted run from its last checkpoint.
 # On the 2-core CPU of the report this is many hours (see results/REPORT.md); a GPU machine
 # runs the same commands.
@@ -15,13 +16,15 @@ for algo in tao_td3 td3 sac; do
   if [ -f "$out/policy/policy.json" ]; then
     echo "$algo: done"
   elif [ -d "$out/checkpoint" ] || [ -d "$out/checkpoint.old" ]; then
-    python train.py --algo "$algo" --seeds 10 --out "$out" --resume
+    python train.py --algo "$algo" --seeds 10 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
   else
-    python train.py --algo "$algo" --seeds 10 --out "$out"
+    mkdir -p "$out"
+    python train.py --algo "$algo" --seeds 10 --out "$out" 2>&1 | tee -a "$out/stdout.log"
   fi
   if [ "$RUNS" != results/runs ]; then  # keep the logs beside the report
     mkdir -p "results/runs/$algo"
     cp "$out/config.json" "$out/metrics.csv" "$out/train_log.csv" "results/runs/$algo/"
+    if [ -f "$out/stdout.log" ]; then cp "$out/stdout.log" "results/runs/$algo/"; fi  # wall-clock
   fi
   rm -rf "results/policies/$algo"
   mkdir -p results/policies

@@ -64,3 +64,20 @@ def test_end_of_training_averages_the_last_evaluations(tmp_path):
     expected = across_seeds(per_seed)
     line = next(line for line in text.splitlines() if line.startswith("| td3 |"))
     assert line.startswith(f"| td3 | 200–300 | {expected['mean']:.3f} ± {expected['ci95']:.3f} |")
+
+
+def test_wall_clock_per_uninterrupted_stretch(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"algorithm": "sac"}))
+    (run / "metrics.csv").write_text("episode,seed,goal_rate,collision_rate,timeout_rate\n100,0,1,0,0\n")
+    (run / "stdout.log").write_text(
+        "sac: 10 seeds x 10000 episodes on training -> r\n"
+        "episode    100/10000    0.50 ep/s  ETA   330.0 min  eval goal 0.1\n"
+        "episode    200/10000    1.00 ep/s  ETA   163.3 min  eval goal 0.2\n"
+        "sac: 10 seeds x 10000 episodes on training -> r, seeds sharded over 2 devices (resuming at episode 200)\n"
+        "episode    300/10000    2.00 ep/s  ETA    80.8 min  eval goal 0.3\n")
+    text = _run("--runs", str(run))
+    assert "| run | 0–200 | 3.3 | 1 |" in text  # 200 episodes at 1 ep/s
+    assert "| run | 200–300 | 0.8 | 2 |" in text
+    assert "| run | **total** | **4.2** | |" in text
