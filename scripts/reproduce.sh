@@ -32,7 +32,7 @@ for algo in tao_td3 td3 sac; do
 done
 
 python scripts/render_scenarios.py
-python scripts/plot_learning_curves.py results/runs/tao_td3 results/runs/td3 results/runs/sac \
+python scripts/plot_learning_curves.py results/runs/tao_td3 results/runs/td3 results/runs/sac --smooth 5 \
   --out results/figures/learning_curves.png
 python eval.py --episodes 3000 --env all --policies results/policies --out results/eval --latency
 python scripts/plot_eval.py results/eval/eval.json --out results/figures/monte_carlo.png
