@@ -77,6 +77,9 @@ def main() -> None:
         for a, m in outcomes.items():
             if a != "tao_td3":
                 score += tao_goal & ~m["goal"][0]
+                # the selection is biased on purpose; say how often each side wins
+                print(f"{args.env}, {args.search} episodes: tao_td3 reaches the goal where {a} does not in "
+                      f"{int(np.sum(tao_goal & ~m['goal'][0]))}, the reverse in {int(np.sum(~tao_goal & m['goal'][0]))}")
     chosen = np.argsort(-score, kind="stable")[: args.panels]
     if args.out:
         fig, axes = plt.subplots(1, len(chosen), figsize=(5 * len(chosen), 5.6), squeeze=False)
