@@ -7,6 +7,9 @@
   interval of the per-seed means, beside the paper's values;
 * Monte Carlo: one table per metric, scenarios by algorithm, mean across seeds ± 95% interval,
   with the best algorithm of each scenario in bold where its interval does not overlap the rest;
+* the in-training evaluations in blocks of `--block` episodes, every run side by side. An
+  evaluation's 30 maps depend only on its episode number, so all runs meet the same maps and the
+  columns compare like with like (map-to-map difficulty moves every seed together);
 * wall-clock of each run, segment by segment, from the progress lines of its `stdout.log` (the
   output of train.py, copied beside the run's logs) where there is one;
 * latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
@@ -33,10 +36,7 @@ NO_BEST = {"path_length"}  # shorter is not better when it comes with fewer succ
 
 
 def end_of_training(run: str, last: int) -> tuple[str, dict]:
-    with open(os.path.join(run, "config.json")) as f:
-        algo = json.load(f)["algorithm"]
-    with open(os.path.join(run, "metrics.csv"), newline="") as f:
-        rows = list(csv.DictReader(f))
+    algo, rows = _rows(run)
     episodes = sorted({int(r["episode"]) for r in rows})[-last:]
     out = {}
     seeds = sorted({int(r["seed"]) for r in rows})
@@ -46,6 +46,25 @@ def end_of_training(run: str, last: int) -> tuple[str, dict]:
         out[metric] = across_seeds(np.array(per_seed))
     out["episodes"] = (episodes[0], episodes[-1])
     return algo, out
+
+
+def _rows(run: str) -> tuple[str, list[dict]]:
+    with open(os.path.join(run, "config.json")) as f:
+        algo = json.load(f)["algorithm"]
+    with open(os.path.join(run, "metrics.csv"), newline="") as f:
+        return algo, list(csv.DictReader(f))
+
+
+def blocks(run: str, size: int) -> dict[int, tuple[float, float]]:
+    """{block end: (goal rate, collision rate, last episode in the block)}, averaged over seeds and
+    the evaluations in (end - size, end]."""
+    _, rows = _rows(run)
+    out = {}
+    for end in sorted({-(-int(r["episode"]) // size) * size for r in rows}):
+        inside = [r for r in rows if end - size < int(r["episode"]) <= end]
+        out[end] = (*(float(np.mean([float(r[m]) for r in inside])) for m in ("goal_rate", "collision_rate")),
+                    max(int(r["episode"]) for r in inside))
+    return out
 
 
 def wall_clock(log: str) -> list[tuple[int, int, float, str]]:
@@ -77,7 +96,10 @@ def main() -> None:
     ap.add_argument("--eval", help="eval.json written by eval.py")
     ap.add_argument("--runs", nargs="*", default=[], help="run folders (metrics.csv, config.json)")
     ap.add_argument("--last", type=int, default=5, help="in-training evaluations averaged for 'end of training'")
+    ap.add_argument("--block", type=int, default=1000, help="episodes per block of the side-by-side table")
     args = ap.parse_args()
+    if args.last < 1 or args.block < 1:
+        ap.error(f"--last and --block must be >= 1, got {args.last} and {args.block}")
 
     if args.runs:
         print(f"### End of training (last {args.last} evaluations, 30 maps each)\n")
@@ -87,6 +109,16 @@ def main() -> None:
             algo, r = end_of_training(run, args.last)
             print(f"| {algo} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
                   f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
+        print()
+        print(f"### In-training evaluations, blocks of {args.block} episodes (same maps for every run)\n")
+        names = [_rows(run)[0] for run in args.runs]
+        table = [blocks(run, args.block) for run in args.runs]
+        print("| episodes | " + " | ".join(f"{n} goal / collision" for n in names) + " |")
+        print("|---|" + "---|" * len(names))
+        for end in sorted(set().union(*table)):
+            cells = [f"{t[end][0]:.3f} / {t[end][1]:.3f}" + ("" if t[end][2] == end else f" (to {t[end][2]})")
+                     if end in t else "–" for t in table]
+            print(f"| {end - args.block + 1}–{end} | " + " | ".join(cells) + " |")
         print()
         logs = [(run, os.path.join(run, "stdout.log")) for run in args.runs]
         logs = [(run, log) for run, log in logs if os.path.exists(log)]

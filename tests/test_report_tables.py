@@ -65,6 +65,12 @@ def test_end_of_training_averages_the_last_evaluations(tmp_path):
     line = next(line for line in text.splitlines() if line.startswith("| td3 |"))
     assert line.startswith(f"| td3 | 200–300 | {expected['mean']:.3f} ± {expected['ci95']:.3f} |")
 
+    first = np.mean([0.0] * 3 + [0.5 + 0.1 * s + 0.02 for s in range(3)])
+    last = np.mean([0.5 + 0.1 * s + 0.03 for s in range(3)])
+    text = _run("--runs", str(run), "--block", "200")
+    assert f"| 1–200 | {first:.3f} / {1 - first:.3f} |" in text
+    assert f"| 201–400 | {last:.3f} / {1 - last:.3f} (to 300) |" in text
+
 
 def test_wall_clock_per_uninterrupted_stretch(tmp_path):
     run = tmp_path / "run"
