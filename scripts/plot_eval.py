@@ -38,9 +38,11 @@ def main() -> None:
             ax.bar(x + (j - (len(algos) - 1) / 2) * width, mean, width, yerr=err, color=COLORS[algo], label=algo, capsize=3)
         ax.set_xticks(x, envs)
         ax.set_title(title)
-    axes.flat[0].legend()
-    fig.suptitle(f"Monte Carlo evaluation, {report['episodes']} episodes per scenario (same episodes for every policy)")
-    fig.tight_layout()
+    # one legend outside the panels: inside, it hid the goal-rate bars
+    fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="upper right", ncol=len(algos))
+    fig.suptitle(f"Monte Carlo evaluation, {report['episodes']} episodes per scenario, same episodes for every "
+                 "policy (bars: mean across seeds; whiskers: 95% interval)", x=0.4)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     fig.savefig(args.out, dpi=100)
     print(f"wrote {args.out}")

@@ -121,7 +121,7 @@ def main() -> None:
             print(f"| {end - args.block + 1}–{end} | " + " | ".join(cells) + " |")
         print()
         logs = [(run, os.path.join(run, "stdout.log")) for run in args.runs]
-        logs = [(run, log) for run, log in logs if os.path.exists(log)]
+        logs = [(run, log) for run, log in logs if os.path.exists(log) and wall_clock(log)]
         if logs:
             print("### Wall-clock (from each run's stdout.log)\n")
             print("| run | episodes | minutes | XLA devices |")
