@@ -1,0 +1,97 @@
+"""Does a trained TAO-TD3 policy use its memory? Evaluate it with its past cut off at test time.
+
+    python scripts/memory_ablation.py --policies results/policies/tao_td3 --env training static3 dynamic \
+        --keep 20 1 --episodes 3000 --out results/eval/memory_ablation.json
+
+With `--keep K` the policy sees only the last K observations of its H-step window, and the older
+rows are filled as at reset (eq. 6), with copies of the oldest kept one. K = 1 is the present
+observation alone, what TD3 sees, in a form the policy met at the start of every training
+episode; so a change in behaviour is the loss of the past, not an unfamiliar input. (Feeding the
+LSTM a shorter sequence instead would also be out of its training distribution.) K = H is the
+plain evaluation. Episodes are the evaluation keys of eval.py: the same maps, starts, goals and
+noise for every K. Prints a markdown table (mean across seeds ± 95% interval) and writes the
+per-seed numbers as JSON.
+"""
+import argparse
+import functools
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jaxnav  # noqa: E402
+from jaxnav import evaluation, training  # noqa: E402
+
+METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
+
+
+def forget(window: jax.Array, keep: int) -> jax.Array:
+    """(H, obs_dim) -> the last `keep` rows, the older ones replaced by copies of the oldest kept."""
+    h = window.shape[0]
+    rows = jnp.arange(h)
+    return window[jnp.maximum(rows, h - keep)]
+
+
+@functools.partial(jax.jit, static_argnames=("env", "hp", "keep"))
+def _evaluate_forgetting(stacked, env_params, keys, env, hp, keep):
+    def policy(p):
+        act = evaluation.policy_fn(hp, p)
+        return lambda window, key: act(forget(window, keep), key)
+    return jax.vmap(lambda p: evaluation.stream_episodes(env, env_params, policy(p), keys, hp.history, 500))(stacked)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policies", default=os.path.join("results", "policies", "tao_td3"))
+    p.add_argument("--env", nargs="+", default=["training", "static3", "dynamic"])
+    p.add_argument("--keep", nargs="+", type=int, default=[20, 1], help="observations kept of the window")
+    p.add_argument("--episodes", type=int, default=3000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="JSON of the results")
+    args = p.parse_args()
+    hp, params, _ = evaluation.load_policies(args.policies)
+    if not hp.recurrent:
+        sys.exit(f"error: {args.policies} holds {hp.algorithm} policies; the ablation needs a recurrent one")
+    bad = [k for k in args.keep if not 1 <= k <= hp.history]
+    if bad or args.episodes < 1:
+        sys.exit(f"error: --keep must lie in [1, {hp.history}] (got {bad}) and --episodes >= 1")
+    keys = evaluation.episode_keys(args.seed, args.episodes)
+    params = jax.device_put(params, training.seed_sharding(jax.tree.leaves(params)[0].shape[0]))  # as evaluate
+    out = {"policies": args.policies, "episodes": args.episodes, "seed": args.seed, "results": {}}
+    print(f"{hp.algorithm} from {args.policies}, {args.episodes} episodes per scenario, trained with H = {hp.history}\n")
+    print("| scenario | observations kept | " + " | ".join(METRICS) + " |")
+    print("|---|---|" + "---|" * len(METRICS))
+    for name in args.env:
+        env, env_params = jaxnav.make(name)
+        goal = {}
+        for h in args.keep:
+            per_episode = {k: np.asarray(v) for k, v in jax.device_get(
+                _evaluate_forgetting(params, env_params, keys, env, hp, h)).items()}
+            per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
+            summary = {m: evaluation.across_seeds(per_seed[m]) for m in METRICS}
+            goal[h] = per_episode["goal"]
+            out["results"].setdefault(name, {})[str(h)] = {m: per_seed[m].tolist() for m in METRICS}
+            cells = [f"{summary[m]['mean']:.3f} ± {summary[m]['ci95']:.3f}" for m in METRICS]
+            print(f"| {name} | {h} | " + " | ".join(cells) + " |", flush=True)
+        full, least = max(args.keep), min(args.keep)
+        if full != least:  # paired: the same episodes, seed by seed
+            only_full = float(np.mean(goal[full] & ~goal[least]))
+            only_least = float(np.mean(~goal[full] & goal[least]))
+            out["results"][name]["paired"] = {"goal_only_with_full": only_full, "goal_only_with_least": only_least}
+            print(f"| {name} | paired | goal with {full} kept only: {only_full:.3f} of episodes; with {least} kept only: "
+                  f"{only_least:.3f} | | | |", flush=True)
+    if args.out:
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump(out, f, indent=2)
+        print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    training.use_every_core()
+    main()
