@@ -5,8 +5,8 @@
 
 Maps come from evaluation keys (--seed), as in eval.py. Among the first --search episodes it shows
 those where the algorithms' outcomes differ most (TAO-TD3 reaching the goal where a baseline
-collides or times out: the wrap-around, narrow-passage and dead-end cases of the paper), else the
-first ones. Each policy is the first seed of its folder unless --policy-seed says otherwise.
+collides or times out: the wrap-around, narrow-passage and dead-end cases of the paper); with one
+algorithm (as for the GIF), its longest successful episodes. Each policy is the first seed of its folder unless --policy-seed says otherwise.
 """
 import argparse
 import os
@@ -80,6 +80,9 @@ def main() -> None:
                 # the selection is biased on purpose; say how often each side wins
                 print(f"{args.env}, {args.search} episodes: tao_td3 reaches the goal where {a} does not in "
                       f"{int(np.sum(tao_goal & ~m['goal'][0]))}, the reverse in {int(np.sum(~tao_goal & m['goal'][0]))}")
+    if not score.any():  # one algorithm (or no telling case): its longest successes show the most
+        first = outcomes[next(iter(outcomes))]
+        score = np.where(first["goal"][0], first["length"][0], -1).astype(float)
     chosen = np.argsort(-score, kind="stable")[: args.panels]
     if args.out:
         fig, axes = plt.subplots(1, len(chosen), figsize=(5 * len(chosen), 5.6), squeeze=False)
@@ -109,10 +112,12 @@ def main() -> None:
             draw_state(ax, env, states[t], params, trajectory=traj[: t + 1], trajectory_color=COLORS[a],
                        title=f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
 
-        anim = FuncAnimation(fig, frame, frames=len(states))
+        stride = -(-len(states) // 120)  # at most ~120 frames keeps the GIF near 2 MB
+        frames = list(range(0, len(states), stride)) + ([len(states) - 1] if (len(states) - 1) % stride else [])
+        anim = FuncAnimation(fig, frame, frames=frames)
         os.makedirs(os.path.dirname(args.gif) or ".", exist_ok=True)
-        anim.save(args.gif, writer=PillowWriter(fps=10))
-        print(f"wrote {args.gif} ({len(states)} frames)")
+        anim.save(args.gif, writer=PillowWriter(fps=10 / stride), dpi=80)
+        print(f"wrote {args.gif} ({len(frames)} frames of {len(states)} steps)")
 
 
 if __name__ == "__main__":
