@@ -112,6 +112,8 @@ def main() -> None:
         print()
         print(f"### In-training evaluations, blocks of {args.block} episodes (same maps for every run)\n")
         names = [_rows(run)[0] for run in args.runs]
+        if len(set(names)) < len(names):  # e.g. two TAO-TD3 backbones: tell them apart by folder
+            names = [os.path.basename(os.path.normpath(run)) for run in args.runs]
         table = [blocks(run, args.block) for run in args.runs]
         print("| episodes | " + " | ".join(f"{n} goal / collision" for n in names) + " |")
         print("|---|" + "---|" * len(names))
