@@ -192,21 +192,28 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
 
 
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
-             slots: int = 500, devices=None) -> dict:
+             slots: int = 500, devices=None, keep: int | None = None) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
 
     Vmapped over seeds, and the seeds are sharded over `devices` (default: all local ones, as
     in training); each seed runs its episodes through `slots` parallel slots (`stream_episodes`),
     which bounds memory and keeps every slot busy. The scenario is a traced argument: all five
-    share one compiled program per (env sizes, hp, slots, E)."""
+    share one compiled program per (env sizes, hp, slots, E, keep). `keep` (memory ablation) lets
+    the policy see only its last `keep` observations (`tao.forget_past`); None: all of them."""
+    if keep is not None and not 1 <= keep <= hp.replay_history:
+        raise ValueError(f"keep must lie in [1, {hp.replay_history}] for {hp.algorithm}, got {keep!r}")
     seeds = jax.tree.leaves(stacked)[0].shape[0]
     stacked = jax.device_put(stacked, seed_sharding(seeds, devices))
-    return {k: np.asarray(v) for k, v in jax.device_get(_evaluate(stacked, params, keys, env, hp, slots)).items()}
+    out = _evaluate(stacked, params, keys, env, hp, slots, keep)
+    return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
 
 
-@functools.partial(jax.jit, static_argnames=("env", "hp", "slots"))
-def _evaluate(stacked, params, keys, env, hp, slots):
-    return jax.vmap(lambda p: stream_episodes(env, params, policy_fn(hp, p), keys, hp.history, slots))(stacked)
+@functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep"))
+def _evaluate(stacked, params, keys, env, hp, slots, keep):
+    def policy(p):
+        act = policy_fn(hp, p)
+        return act if keep is None else (lambda window, key: act(tao.forget_past(window, keep), key))
+    return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots))(stacked)
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200) -> float:

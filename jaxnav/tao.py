@@ -47,6 +47,24 @@ def push_window(window: jax.Array, obs: jax.Array) -> jax.Array:
     return jnp.concatenate([window[1:], obs[None, :]], axis=0)
 
 
+def forget_past(window: jax.Array, keep: int) -> jax.Array:
+    """The window as if the episode had started ``keep`` steps ago: the last ``keep`` rows, the
+    older ones replaced by copies of the oldest kept (the reset padding of eq. 6). ``keep = H`` is
+    the window itself; ``keep = 1`` is ``init_window`` of the present observation.
+
+    Args:
+      window: ``(H, obs_dim)``, oldest row first.
+      keep: observations kept, ``1 <= keep <= H`` (static).
+
+    Returns:
+      ``(H, obs_dim)``.
+    """
+    h = window.shape[0]
+    if not 1 <= keep <= h:
+        raise ValueError(f"keep must lie in [1, {h}], got {keep!r}")
+    return window[jnp.maximum(jnp.arange(h), h - keep)]
+
+
 def reset_window_where(done: jax.Array, window: jax.Array, obs: jax.Array) -> jax.Array:
     """Auto-reset helper: ``init_window(obs)`` where ``done`` else ``push_window(window, obs)``.
 

@@ -4,7 +4,7 @@
         --keep 20 1 --episodes 3000 --out results/eval/memory_ablation.json
 
 With `--keep K` the policy sees only the last K observations of its H-step window, and the older
-rows are filled as at reset (eq. 6), with copies of the oldest kept one. K = 1 is the present
+rows are filled as at reset (eq. 6), with copies of the oldest kept one (`tao.forget_past`). K = 1 is the present
 observation alone, what TD3 sees, in a form the policy met at the start of every training
 episode; so a change in behaviour is the loss of the past, not an unfamiliar input. (Feeding the
 LSTM a shorter sequence instead would also be out of its training distribution.) K = H is the
@@ -13,36 +13,18 @@ noise for every K. Prints a markdown table (mean across seeds ± 95% interval) a
 per-seed numbers as JSON.
 """
 import argparse
-import functools
 import json
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav import evaluation, training  # noqa: E402
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
-
-
-def forget(window: jax.Array, keep: int) -> jax.Array:
-    """(H, obs_dim) -> the last `keep` rows, the older ones replaced by copies of the oldest kept."""
-    h = window.shape[0]
-    rows = jnp.arange(h)
-    return window[jnp.maximum(rows, h - keep)]
-
-
-@functools.partial(jax.jit, static_argnames=("env", "hp", "keep"))
-def _evaluate_forgetting(stacked, env_params, keys, env, hp, keep):
-    def policy(p):
-        act = evaluation.policy_fn(hp, p)
-        return lambda window, key: act(forget(window, keep), key)
-    return jax.vmap(lambda p: evaluation.stream_episodes(env, env_params, policy(p), keys, hp.history, 500))(stacked)
 
 
 def main() -> None:
@@ -61,7 +43,6 @@ def main() -> None:
     if bad or args.episodes < 1:
         sys.exit(f"error: --keep must lie in [1, {hp.history}] (got {bad}) and --episodes >= 1")
     keys = evaluation.episode_keys(args.seed, args.episodes)
-    params = jax.device_put(params, training.seed_sharding(jax.tree.leaves(params)[0].shape[0]))  # as evaluate
     out = {"policies": args.policies, "episodes": args.episodes, "seed": args.seed, "results": {}}
     print(f"{hp.algorithm} from {args.policies}, {args.episodes} episodes per scenario, trained with H = {hp.history}\n")
     print("| scenario | observations kept | " + " | ".join(METRICS) + " |")
@@ -70,8 +51,7 @@ def main() -> None:
         env, env_params = jaxnav.make(name)
         goal = {}
         for h in args.keep:
-            per_episode = {k: np.asarray(v) for k, v in jax.device_get(
-                _evaluate_forgetting(params, env_params, keys, env, hp, h)).items()}
+            per_episode = evaluation.evaluate(env, env_params, hp, params, keys, keep=h)
             per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
             summary = {m: evaluation.across_seeds(per_seed[m]) for m in METRICS}
             goal[h] = per_episode["goal"]

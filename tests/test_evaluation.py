@@ -153,3 +153,24 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     meta = tmp_path / "pol" / "td3" / "policy.json"
     meta.write_text(json.dumps({"algorithm": "tao_td3", "hp": {}}))
     assert eval_cli.main(["--policies", pol, "--episodes", "2", "--env", "static1"]) == 2
+
+
+def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_present():
+    env, params = jaxnav.make("static3", max_steps=60)
+    hp = agents.HParams(algorithm="tao_td3", history=4, max_episode_steps=60)
+    one = evaluation.policy_params(agents.init(jax.random.PRNGKey(5), hp).params, hp)
+    keys = evaluation.episode_keys(3, 24)
+    run = lambda keep: evaluation.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys, slots=8, keep=keep)
+    full, present = run(None), run(1)
+    for name, v in run(4).items():  # keeping all H is plain evaluation, bit for bit
+        np.testing.assert_array_equal(v, full[name], err_msg=name)
+    act = evaluation.policy_fn(hp, one)
+    pol = lambda window, key: act(tao.init_window(window[-1], hp.history), key)  # written independently
+    want = jax.device_get(evaluation.episode_metrics(
+        jax.jit(lambda k: evaluation.rollouts(env, params, pol, k, hp.history))(keys)))
+    for name in ("goal", "collision", "timeout", "length"):
+        np.testing.assert_array_equal(present[name][0], want[name], err_msg=name)
+    np.testing.assert_allclose(present["return"][0], want["return"], rtol=1e-2, atol=1e-2)
+    assert not np.allclose(present["return"], full["return"])  # the past mattered to this policy
+    with pytest.raises(ValueError, match="keep must lie in"):
+        run(5)

@@ -50,3 +50,17 @@ def test_reset_window_where():
 def test_bad_history():
     with pytest.raises(ValueError, match="history"):
         tao.init_window(jnp.zeros(3), 0)
+
+
+def test_forget_past_keeps_the_last_rows_and_pads_as_at_reset():
+    obs = jax.random.uniform(jax.random.PRNGKey(0), (30, 23))
+    window = tao.init_window(obs[0], 20)
+    for o in obs[1:]:
+        window = tao.push_window(window, o)  # (20, 23): obs[10:30]
+    np.testing.assert_array_equal(tao.forget_past(window, 20), window)
+    np.testing.assert_array_equal(tao.forget_past(window, 1), tao.init_window(obs[-1], 20))  # as at reset
+    kept = tao.forget_past(window, 3)
+    np.testing.assert_array_equal(kept[-3:], obs[-3:])
+    np.testing.assert_array_equal(kept[:-3], np.broadcast_to(obs[-3], (17, 23)))
+    with pytest.raises(ValueError, match="keep must lie in"):
+        tao.forget_past(window, 0)
