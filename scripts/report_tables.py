@@ -35,8 +35,7 @@ LOWER_IS_BETTER = {"collision_rate", "timeout_rate", "time_to_goal", "path_lengt
 NO_BEST = {"path_length"}  # shorter is not better when it comes with fewer successes
 
 
-def end_of_training(run: str, last: int) -> tuple[str, dict]:
-    algo, rows = _rows(run)
+def end_of_training(rows: list[dict], last: int) -> dict:
     episodes = sorted({int(r["episode"]) for r in rows})[-last:]
     out = {}
     seeds = sorted({int(r["seed"]) for r in rows})
@@ -45,7 +44,7 @@ def end_of_training(run: str, last: int) -> tuple[str, dict]:
                     for s in seeds]
         out[metric] = across_seeds(np.array(per_seed))
     out["episodes"] = (episodes[0], episodes[-1])
-    return algo, out
+    return out
 
 
 def _rows(run: str) -> tuple[str, list[dict]]:
@@ -55,10 +54,9 @@ def _rows(run: str) -> tuple[str, list[dict]]:
         return algo, list(csv.DictReader(f))
 
 
-def blocks(run: str, size: int) -> dict[int, tuple[float, float]]:
+def blocks(rows: list[dict], size: int) -> dict[int, tuple[float, float, int]]:
     """{block end: (goal rate, collision rate, last episode in the block)}, averaged over seeds and
     the evaluations in (end - size, end]."""
-    _, rows = _rows(run)
     out = {}
     for end in sorted({-(-int(r["episode"]) // size) * size for r in rows}):
         inside = [r for r in rows if end - size < int(r["episode"]) <= end]
@@ -105,16 +103,17 @@ def main() -> None:
         print(f"### End of training (last {args.last} evaluations, 30 maps each)\n")
         print("| algorithm | episodes | goal | collision | timeout | paper goal / collision |")
         print("|---|---|---|---|---|---|")
-        for run in args.runs:
-            algo, r = end_of_training(run, args.last)
+        runs = {run: _rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
+        for run, (algo, rows) in runs.items():
+            r = end_of_training(rows, args.last)
             print(f"| {algo} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
                   f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
         print()
         print(f"### In-training evaluations, blocks of {args.block} episodes (same maps for every run)\n")
-        names = [_rows(run)[0] for run in args.runs]
+        names = [algo for algo, _ in runs.values()]
         if len(set(names)) < len(names):  # e.g. two TAO-TD3 backbones: tell them apart by folder
-            names = [os.path.basename(os.path.normpath(run)) for run in args.runs]
-        table = [blocks(run, args.block) for run in args.runs]
+            names = [os.path.basename(os.path.normpath(run)) for run in runs]
+        table = [blocks(rows, args.block) for _, rows in runs.values()]
         print("| episodes | " + " | ".join(f"{n} goal / collision" for n in names) + " |")
         print("|---|" + "---|" * len(names))
         for end in sorted(set().union(*table)):
@@ -122,14 +121,14 @@ def main() -> None:
                      if end in t else "–" for t in table]
             print(f"| {end - args.block + 1}–{end} | " + " | ".join(cells) + " |")
         print()
-        logs = [(run, os.path.join(run, "stdout.log")) for run in args.runs]
-        logs = [(run, log) for run, log in logs if os.path.exists(log) and wall_clock(log)]
+        logs = {run: os.path.join(run, "stdout.log") for run in args.runs}
+        logs = {run: wall_clock(log) for run, log in logs.items() if os.path.exists(log)}
+        logs = {run: segments for run, segments in logs.items() if segments}
         if logs:
             print("### Wall-clock (from each run's stdout.log)\n")
             print("| run | episodes | minutes | XLA devices |")
             print("|---|---|---|---|")
-            for run, log in logs:
-                segments = wall_clock(log)
+            for run, segments in logs.items():
                 for a, b, minutes, devices in segments:
                     print(f"| {os.path.basename(run)} | {a}–{b} | {minutes:.1f} | {devices} |")
                 total = sum(m for _, _, m, _ in segments)
