@@ -6,7 +6,8 @@
 Maps come from evaluation keys (--seed), as in eval.py. Among the first --search episodes it shows
 those where the algorithms' outcomes differ most (TAO-TD3 reaching the goal where a baseline
 collides or times out: the wrap-around, narrow-passage and dead-end cases of the paper); with one
-algorithm (as for the GIF), its longest successful episodes. Each policy is the first seed of its folder unless --policy-seed says otherwise.
+algorithm (as for the GIF), or no such case, the first algorithm's longest successful episodes.
+Each policy is the first seed of its folder unless --policy-seed says otherwise.
 """
 import argparse
 import os
