@@ -11,6 +11,9 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from jaxnav import geometry  # noqa: E402
 from jaxnav.env import EnvParams, EnvState, NavEnv  # noqa: E402
 
+# One colour per algorithm, so a reader can match lines and bars across every figure.
+ALGO_COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
+
 
 def draw_state(
     ax,

@@ -6,6 +6,7 @@ bars are the mean across seeds, whiskers the 95% interval.
 import argparse
 import json
 import os
+import sys
 
 import matplotlib
 
@@ -13,7 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from jaxnav.render import ALGO_COLORS as COLORS  # noqa: E402
+
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("timeout_rate", "timeout rate"),
           ("velocity", "velocity on successes (m/s)"), ("time_to_goal", "time to goal (s)"), ("path_length", "path length (m)")]
 

@@ -9,6 +9,7 @@ import argparse
 import csv
 import json
 import os
+import sys
 from collections import defaultdict
 
 import matplotlib
@@ -17,7 +18,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from jaxnav.render import ALGO_COLORS as COLORS  # noqa: E402
+
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 
 

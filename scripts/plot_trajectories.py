@@ -25,12 +25,8 @@ from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav import agents, evaluation, tao  # noqa: E402
-from jaxnav.render import draw_state  # noqa: E402
-
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from jaxnav.render import ALGO_COLORS as COLORS, draw_state  # noqa: E402
 from eval import find_policies  # noqa: E402
-
-COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}
 
 
 def record(env, params, hp, one, key):
@@ -94,12 +90,14 @@ def main() -> None:
                 traj = np.array([np.asarray(s.pos) for s in states])
                 if a == next(iter(ones)):
                     draw_state(ax, env, states[0], params, beams=False)
-                ax.plot(traj[:, 0], traj[:, 1], color=COLORS[a], lw=1.8)
+                ax.plot(traj[:, 0], traj[:, 1], color=COLORS[a], lw=1.8, label=a)
                 labels.append(f"{a}: {outcome}")
             ax.set_title(f"{args.env}, episode {i}\n" + ", ".join(labels), fontsize=9)
-        fig.tight_layout()
+        handles, names = axes[0, 0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="lower center", ncol=len(names), frameon=False)
+        fig.tight_layout(rect=(0, 0.05, 1, 1))
         os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-        fig.savefig(args.out, dpi=100)
+        fig.savefig(args.out, dpi=100, bbox_inches="tight")
         print(f"wrote {args.out}")
     if args.gif:
         a = next(iter(ones))
