@@ -13,6 +13,9 @@
 * wall-clock of each run, segment by segment, from the progress lines of its `stdout.log` (the
   output of train.py, copied beside the run's logs) where there is one;
 * latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
+
+Several `--eval` files (all of the same episodes) become columns of the same tables; an algorithm
+met again is labelled with its file's folder, e.g. `tao_td3 [separate]`.
 """
 from __future__ import annotations
 
@@ -91,7 +94,8 @@ def fmt(s: dict, digits: int = 3) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--eval", help="eval.json written by eval.py")
+    ap.add_argument("--eval", nargs="*", default=[], help="eval.json files written by eval.py, side by side "
+                    "(an algorithm found in several is labelled with its file's folder)")
     ap.add_argument("--runs", nargs="*", default=[], help="run folders (metrics.csv, config.json)")
     ap.add_argument("--last", type=int, default=5, help="in-training evaluations averaged for 'end of training'")
     ap.add_argument("--block", type=int, default=1000, help="episodes per block of the side-by-side table")
@@ -135,37 +139,51 @@ def main() -> None:
                 print(f"| {os.path.basename(run)} | **total** | **{total:.1f}** | |")
             print()
     if args.eval:
-        with open(args.eval) as f:
-            report = json.load(f)
-        envs = list(report["results"])
-        algos = [a for a in ("tao_td3", "td3", "sac") if any(a in report["results"][e] for e in envs)]
-        print(f"### Monte Carlo: {report['episodes']} episodes per scenario, evaluation seed {report['seed']}\n")
+        reports = []
+        for path in args.eval:
+            with open(path) as f:
+                reports.append((path, json.load(f)))
+        first = reports[0][1]
+        for path, report in reports[1:]:  # columns side by side must have met the same episodes
+            if (report["episodes"], report["seed"]) != (first["episodes"], first["seed"]):
+                raise SystemExit(f"--eval: {path} has {report['episodes']} episodes of evaluation seed "
+                                 f"{report['seed']}, {args.eval[0]} has {first['episodes']} of seed {first['seed']}")
+        envs = list(dict.fromkeys(e for _, r in reports for e in r["results"]))
+        columns = {}  # label -> (per-scenario results, latency or None); a repeated algorithm is named by its folder
+        for path, report in reports:
+            for a in ("tao_td3", "td3", "sac"):
+                if any(a in report["results"].get(e, {}) for e in envs):
+                    label = a if a not in columns else f"{a} [{os.path.basename(os.path.dirname(os.path.abspath(path)))}]"
+                    columns[label] = ({e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
+                                      report.get("latency_ms", {}).get(a))
+        print(f"### Monte Carlo: {first['episodes']} episodes per scenario, evaluation seed {first['seed']}\n")
         for metric in METRICS:
             print(f"**{metric}**" + (" (over successful episodes)" if metric in ("velocity", "time_to_goal", "path_length") else ""))
             print()
-            print("| scenario | " + " | ".join(algos) + " |")
-            print("|---|" + "---|" * len(algos))
+            print("| scenario | " + " | ".join(columns) + " |")
+            print("|---|" + "---|" * len(columns))
             for e in envs:
-                cells = {a: report["results"][e][a]["summary"][metric] for a in algos if a in report["results"][e]}
+                cells = {c: res[e]["summary"][metric] for c, (res, _) in columns.items() if e in res}
                 best = None
                 if metric not in NO_BEST and len(cells) > 1:
                     sign = -1 if metric in LOWER_IS_BETTER else 1
-                    order = sorted(cells, key=lambda a: -sign * cells[a]["mean"])
-                    top, rest = cells[order[0]], [cells[a] for a in order[1:]]
+                    order = sorted(cells, key=lambda c: -sign * cells[c]["mean"])
+                    top, rest = cells[order[0]], [cells[c] for c in order[1:]]
                     lo, hi = top["mean"] - top["ci95"], top["mean"] + top["ci95"]
                     if all((r["mean"] + r["ci95"] < lo) if sign > 0 else (r["mean"] - r["ci95"] > hi) for r in rest):
                         best = order[0]
-                row = [(f"**{fmt(cells[a])}**" if a == best else fmt(cells[a])) if a in cells else "–" for a in algos]
+                row = [(f"**{fmt(cells[c])}**" if c == best else fmt(cells[c])) if c in cells else "–" for c in columns]
                 print(f"| {e} | " + " | ".join(row) + " |")
             print()
-        if "latency_ms" in report:
+        latency = {c: lat for c, (_, lat) in columns.items() if lat is not None}
+        if latency:
             print("### Latency per action, jitted and warm\n")
             print("| algorithm | batch 1 (ms) | batch 1024 (µs per action) | paper (A100, batch not stated) |")
             print("|---|---|---|---|")
-            for a, lat in report["latency_ms"].items():
-                print(f"| {a} | {lat['batch1']:.3f} | {lat['batch1024_per_action'] * 1e3:.2f} | {PAPER_LATENCY.get(a, '–')} |")
+            for c, lat in latency.items():
+                print(f"| {c} | {lat['batch1']:.3f} | {lat['batch1024_per_action'] * 1e3:.2f} | "
+                      f"{PAPER_LATENCY.get(c.split(' [')[0], '–')} |")
             print()
-
 
 if __name__ == "__main__":
     main()

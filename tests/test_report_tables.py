@@ -87,3 +87,32 @@ def test_wall_clock_per_uninterrupted_stretch(tmp_path):
     assert "| run | 0–200 | 3.3 | 1 |" in text  # 200 episodes at 1 ep/s
     assert "| run | 200–300 | 0.8 | 2 |" in text
     assert "| run | **total** | **4.2** | |" in text
+
+
+def test_several_eval_files_side_by_side(tmp_path):
+    seeds = np.arange(10) / 1000
+
+    def write(folder, algos, goal, episodes=30):
+        summary = {m: across_seeds(0.5 + seeds) for m in METRICS}
+        summary["goal_rate"] = across_seeds(goal + seeds)
+        report = {"episodes": episodes, "seed": 0,
+                  "results": {"a": {algo: {"summary": summary} for algo in algos}},
+                  "latency_ms": {algo: {"batch1": 0.125, "batch1024_per_action": 0.002} for algo in algos}}
+        (tmp_path / folder).mkdir()
+        path = tmp_path / folder / "eval.json"
+        path.write_text(json.dumps(report))
+        return str(path)
+
+    main = write("eval", ["tao_td3", "td3"], 0.80)
+    separate = write("separate", ["tao_td3"], 0.90)
+    text = _run("--eval", main, separate)
+    header = next(line for line in text.split("**goal_rate**")[1].splitlines() if line.startswith("| scenario"))
+    assert header == "| scenario | tao_td3 | td3 | tao_td3 [separate] |"
+    # the second file's tao_td3 is its own column, and wins where its interval clears the others
+    assert _row(text, "goal_rate", "a").endswith(f"| **{np.mean(0.90 + seeds):.3f} ± {across_seeds(0.90 + seeds)['ci95']:.3f}** |")
+    assert "| tao_td3 [separate] | 0.125 | 2.00 |" in text
+
+    other = write("other", ["sac"], 0.5, episodes=60)
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "report_tables.py"), "--eval", main, other],
+                         capture_output=True, text=True)
+    assert out.returncode != 0 and "60 episodes" in out.stderr
