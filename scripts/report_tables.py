@@ -108,15 +108,15 @@ def main() -> None:
         print("| algorithm | episodes | goal | collision | timeout | paper goal / collision |")
         print("|---|---|---|---|---|---|")
         runs = {run: _rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
-        for run, (algo, rows) in runs.items():
-            r = end_of_training(rows, args.last)
-            print(f"| {algo} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
-                  f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
-        print()
-        print(f"### In-training evaluations, blocks of {args.block} episodes (same maps for every run)\n")
         names = [algo for algo, _ in runs.values()]
         if len(set(names)) < len(names):  # e.g. two TAO-TD3 backbones: tell them apart by folder
             names = [os.path.basename(os.path.normpath(run)) for run in runs]
+        for name, (algo, rows) in zip(names, runs.values()):
+            r = end_of_training(rows, args.last)
+            print(f"| {name} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
+                  f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
+        print()
+        print(f"### In-training evaluations, blocks of {args.block} episodes (same maps for every run)\n")
         table = [blocks(rows, args.block) for _, rows in runs.values()]
         print("| episodes | " + " | ".join(f"{n} goal / collision" for n in names) + " |")
         print("|---|" + "---|" * len(names))
