@@ -30,6 +30,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from jaxnav.agents import ALGORITHMS  # noqa: E402
 from jaxnav.evaluation import METRICS, across_seeds  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
@@ -149,12 +150,12 @@ def main() -> None:
                 raise SystemExit(f"--eval: {path} has {report['episodes']} episodes of evaluation seed "
                                  f"{report['seed']}, {args.eval[0]} has {first['episodes']} of seed {first['seed']}")
         envs = list(dict.fromkeys(e for _, r in reports for e in r["results"]))
-        columns = {}  # label -> (per-scenario results, latency or None); a repeated algorithm is named by its folder
+        columns = {}  # label -> (algorithm, per-scenario results, latency or None)
         for path, report in reports:
-            for a in ("tao_td3", "td3", "sac"):
-                if any(a in report["results"].get(e, {}) for e in envs):
+            for a in ALGORITHMS:
+                if any(a in report["results"].get(e, {}) for e in envs):  # met again: named by its folder
                     label = a if a not in columns else f"{a} [{os.path.basename(os.path.dirname(os.path.abspath(path)))}]"
-                    columns[label] = ({e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
+                    columns[label] = (a, {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
                                       report.get("latency_ms", {}).get(a))
         print(f"### Monte Carlo: {first['episodes']} episodes per scenario, evaluation seed {first['seed']}\n")
         for metric in METRICS:
@@ -163,7 +164,7 @@ def main() -> None:
             print("| scenario | " + " | ".join(columns) + " |")
             print("|---|" + "---|" * len(columns))
             for e in envs:
-                cells = {c: res[e]["summary"][metric] for c, (res, _) in columns.items() if e in res}
+                cells = {c: res[e]["summary"][metric] for c, (_, res, _) in columns.items() if e in res}
                 best = None
                 if metric not in NO_BEST and len(cells) > 1:
                     sign = -1 if metric in LOWER_IS_BETTER else 1
@@ -175,15 +176,16 @@ def main() -> None:
                 row = [(f"**{fmt(cells[c])}**" if c == best else fmt(cells[c])) if c in cells else "–" for c in columns]
                 print(f"| {e} | " + " | ".join(row) + " |")
             print()
-        latency = {c: lat for c, (_, lat) in columns.items() if lat is not None}
+        latency = {c: (a, lat) for c, (a, _, lat) in columns.items() if lat is not None}
         if latency:
             print("### Latency per action, jitted and warm\n")
             print("| algorithm | batch 1 (ms) | batch 1024 (µs per action) | paper (A100, batch not stated) |")
             print("|---|---|---|---|")
-            for c, lat in latency.items():
+            for c, (a, lat) in latency.items():
                 print(f"| {c} | {lat['batch1']:.3f} | {lat['batch1024_per_action'] * 1e3:.2f} | "
-                      f"{PAPER_LATENCY.get(c.split(' [')[0], '–')} |")
+                      f"{PAPER_LATENCY.get(a, '–')} |")
             print()
+
 
 if __name__ == "__main__":
     main()
