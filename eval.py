@@ -15,7 +15,7 @@ import time
 import jax
 
 import jaxnav
-from jaxnav import agents, evaluation, training
+from jaxnav import agents, evaluation, scenarios, training
 
 training.use_every_core()  # before any jax computation
 
@@ -54,7 +54,10 @@ def _nan_to_none(x):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--episodes", type=int, default=3000, help="episodes per scenario (paper: 3,000)")
-    p.add_argument("--env", nargs="+", default=["all"], help=f"scenarios, or all: {', '.join(jaxnav.SCENARIOS)}")
+    p.add_argument("--env", nargs="+", default=["all"],
+                   help=f"scenarios ({', '.join(jaxnav.SCENARIOS)}); a bare name means the world version each policy "
+                        f"was trained on, a versioned one (training-v0) that version; all: the five of the policy's "
+                        f"version, all-v0 / all-v1: the five of that version")
     p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS), help="algorithms to evaluate")
     p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder, or folder of them per algorithm")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
@@ -65,9 +68,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-        envs = list(jaxnav.SCENARIOS) if args.env == ["all"] else args.env
-        for name in envs:
-            jaxnav.make(name)
+        for name in args.env:
+            base, version = scenarios.split_name(name)
+            if base != "all":
+                scenarios.full_name(name)  # raises on an unknown scenario
         unknown = [a for a in args.algos if a not in agents.ALGORITHMS]
         if unknown:
             raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
@@ -84,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"note: no policies for {', '.join(missing)} in {args.policies!r} (train them with "
                   f"`python train.py --algo {missing[0]} --seeds 10`); evaluating {', '.join(found)}", file=sys.stderr)
         loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
+        targets = {a: evaluation.scenarios_for(args.env, meta) for a, (_, _, meta) in loaded.items()}
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -91,10 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     keys = evaluation.episode_keys(args.seed, args.episodes)
     report = {"episodes": args.episodes, "seed": args.seed, "policies": found, "results": {}}
     rows = []
-    print(f"{'env':>9} {'algo':>8} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
-    for name in envs:
+    for algo, (_, _, meta) in loaded.items():
+        print(f"{algo}: trained on world {evaluation.policy_world(meta)}; evaluated on {', '.join(targets[algo])}")
+    print(f"{'env':>12} {'algo':>8} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
+    for name in dict.fromkeys(n for names in targets.values() for n in names):
         env, env_params = jaxnav.make(name)
         for algo, (hp, params, meta) in loaded.items():
+            if name not in targets[algo]:
+                continue
             t0 = time.time()
             per_episode = evaluation.evaluate(env, env_params, hp, params, keys)
             per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
@@ -105,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             for s in range(len(per_seed["goal_rate"])):
                 rows.append({"env": name, "algo": algo, "seed": s, **{m: float(per_seed[m][s]) for m in evaluation.METRICS}})
             cells = " ".join(f"{summary[m]['mean']:>9.3f} ±{summary[m]['ci95']:>7.3f}" for m in evaluation.METRICS)
-            print(f"{name:>9} {algo:>8} {summary['goal_rate']['n']:>5} {cells}", flush=True)
+            print(f"{name:>12} {algo:>8} {summary['goal_rate']['n']:>5} {cells}", flush=True)
     if args.latency:
         report["latency_ms"] = {}
         for algo, (hp, params, _) in loaded.items():

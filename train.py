@@ -30,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"], help="algorithm (default: tao_td3; all: the three in turn)")
     p.add_argument("--seeds", type=int, default=10, help="seeds trained together under vmap (paper: 10)")
     p.add_argument("--episodes", type=int, default=10_000, help="episodes per seed (paper: 10,000)")
-    p.add_argument("--env", default="training", help="training scenario (Table I; default: training)")
+    p.add_argument("--env", default="training", help="training scenario (Table I), with its world version (training-v0, "
+                   "training-v1); a bare name means the latest version (default: training, i.e. training-v1)")
     p.add_argument("--out", default=None, help="run folder (default results/runs/ALGO-TIMESTAMP)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--eval-every", type=int, default=100, help="episodes between evaluations (paper: 100)")
@@ -57,10 +58,10 @@ def main(argv: list[str] | None = None) -> int:
             out = os.path.join("results", "runs", f"{algo}-{stamp}")
         else:
             out = args.out if len(algos) == 1 else os.path.join(args.out, algo)
-        config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
-                           eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
-                           hp=overrides)
         try:
+            config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
+                               eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
+                               hp=overrides)
             run(config, out, resume=args.resume)
         except (ValueError, FileNotFoundError, FileExistsError, FloatingPointError) as err:
             print(f"error: {err}", file=sys.stderr)

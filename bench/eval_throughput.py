@@ -32,11 +32,12 @@ training.use_every_core()  # as eval.py
 def load(algo: str, policies: str):
     path = os.path.join(policies, algo)
     if os.path.exists(os.path.join(path, "policy.json")):
-        hp, stacked, _ = evaluation.load_policies(path)
-        return hp, stacked, "trained"
+        hp, stacked, meta = evaluation.load_policies(path)
+        return hp, stacked, "trained", meta
     hp = agents.HParams(algorithm=algo)
     keys = jax.random.split(jax.random.PRNGKey(0), 10)
-    return hp, jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(keys), "untrained"
+    untrained = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(keys)
+    return hp, untrained, "untrained", {"world": jaxnav.worlds.LATEST}
 
 
 def main() -> None:
@@ -50,7 +51,6 @@ def main() -> None:
     ap.add_argument("--compare", action="store_true", help="also time fixed batches (rollouts)")
     args = ap.parse_args()
 
-    env, params = jaxnav.make(args.env)
     keys = evaluation.episode_keys(0, args.episodes)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"{args.episodes} episodes of {args.env}, {args.slots} slots; medians of {args.repeats}")
@@ -58,7 +58,8 @@ def main() -> None:
           f"{'all seeds s':>12} {'protocol min':>13}")
     total = 0.0
     for algo in args.algos:
-        hp, every, kind = load(algo, args.policies)
+        hp, every, kind, meta = load(algo, args.policies)
+        env, params = jaxnav.make(evaluation.scenarios_for([args.env], meta)[0])  # bare: the policy's world
         stacked = jax.tree.map(lambda x: x[:1], every)
         run = lambda s: evaluation.evaluate(env, params, hp, s, keys, slots=args.slots)
         mean_len = float(np.mean(run(stacked)["length"]))

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxnav import geometry
+from jaxnav import geometry, worlds
 from jaxnav.spaces import Box
 
 
@@ -64,11 +64,14 @@ class EnvParams:
     area_std: float = 0.3  # (ours) std of an obstacle's area, as a fraction of the mean
     area_min: float = 0.3  # (ours) areas clipped to [area_min, area_max] x mean
     area_max: float = 2.0
+    area_scale: float = 1.0  # (ours) mean area = area_scale·ρL²/Z; v1 calibrates it so that ρ is covered
     clearance: float = 1.0  # (ours) obstacles keep this far from start and goal, m
     min_vertices: int = 5  # (ours) vertices per obstacle, uniform in [min, max]
     max_vertices: int = 10  # (ours) at most NavEnv.max_vertices
     irregularity: float = 0.6  # (ours) angular gaps in [1 - irr, 1 + irr] before normalising
     spikiness: float = 0.45  # (ours) std of the vertex radii, relative
+    radius_min: float = 0.2  # (ours) vertex radii clipped to [radius_min, radius_max], relative
+    radius_max: float = 2.0
     dynamic_speed: float = 0.2  # velocities stay in [-s, s]^2, m/s
     dynamic_noise: float = 0.05  # (ours) random-walk std per step, m/s
     # Sensor (eq. 3-4, Table II)
@@ -84,16 +87,23 @@ class EnvParams:
 
 
 class NavEnv:
-    """The navigation environment; holds only static sizes (they fix array shapes)."""
+    """The navigation environment; holds only static things: the world version (how obstacles are
+    made, `jaxnav.worlds`) and the sizes that fix array shapes. `max_vertices=None` takes the
+    world's cap (v0: 10, v1: 16)."""
 
     def __init__(
         self,
         num_beams: int = 180,
         beam_groups: int = 20,
         max_obstacles: int = 12,
-        max_vertices: int = 10,
+        max_vertices: int | None = None,
         placement_tries: int = 16,
+        world: str = worlds.LATEST,
     ):
+        if world not in worlds.WORLDS:
+            raise ValueError(f"world={world!r} is unknown; allowed: {', '.join(worlds.WORLDS)}")
+        self._world = worlds.WORLDS[world]
+        max_vertices = self._world.max_vertices if max_vertices is None else max_vertices
         for name, value, low in [
             ("num_beams", num_beams, 2),
             ("beam_groups", beam_groups, 1),
@@ -112,9 +122,15 @@ class NavEnv:
         self.max_obstacles = max_obstacles
         self.max_vertices = max_vertices
         self.placement_tries = placement_tries
+        self.world = world
 
     def _config(self) -> tuple:
-        return (self.num_beams, self.beam_groups, self.max_obstacles, self.max_vertices, self.placement_tries)
+        return (self.num_beams, self.beam_groups, self.max_obstacles, self.max_vertices,
+                self.placement_tries, self.world)
+
+    def __repr__(self) -> str:
+        return (f"NavEnv(world={self.world!r}, num_beams={self.num_beams}, beam_groups={self.beam_groups}, "
+                f"max_obstacles={self.max_obstacles}, max_vertices={self.max_vertices})")
 
     # Equal sizes make equal environments, so an env can be a static `jit` argument and every
     # scenario (they differ only in EnvParams) reuses one compiled program.
@@ -131,7 +147,9 @@ class NavEnv:
 
     @property
     def default_params(self) -> EnvParams:
-        return EnvParams()
+        """The `training` scenario of this env's world."""
+        w = self._world
+        return EnvParams(**w.params, **({"area_scale": w.area_scale["training"]} if w.area_scale else {}))
 
     @property
     def num_actions(self) -> int:
@@ -258,17 +276,31 @@ class NavEnv:
         vel = jnp.where(state.dynamic[:, None], vel, 0.0)
         return state.centres + params.dt * vel, vel
 
-    def _collides(self, prev_pos, state: EnvState, params: EnvParams, edges) -> jax.Array:
-        """Disk out of the map, disk touching an obstacle, inside one, or the step's segment
-        crossing an edge (a fast step must not tunnel through a thin spike)."""
+    def contacts(self, prev_pos, state: EnvState, params: EnvParams, edges=None):
+        """What this step hit: obstacles (M,) bool, wall () bool.
+
+        Obstacle slot j is hit when it is active and the UAV disk at `state.pos` touches it
+        (boundary within `uav_radius`) or lies inside it, or when the step's motion segment
+        `prev_pos -> state.pos` crosses one of its edges (a fast step must not tunnel through a
+        thin spike). `wall` is the disk leaving the map. `_collides` (the step's collision) is
+        `obstacles.any() | wall`. `edges` is `obstacle_segments(state, params)` when the caller
+        already has it."""
+        segs, mask = self.obstacle_segments(state, params) if edges is None else edges
         p, r = state.pos, params.uav_radius
-        out = jnp.any(p - r < 0.0) | jnp.any(p + r > params.map_size)
+        wall = jnp.any(p - r < 0.0) | jnp.any(p + r > params.map_size)
         verts = state.centres[:, None, :] + state.shapes
         dist, inside = jax.vmap(geometry.polygon_clearance, in_axes=(None, 0))(p[None], verts)
-        touch = jnp.any(state.active & ((dist[:, 0] <= r) | inside[:, 0]))
-        segs, mask = edges[0][:-4], edges[1][:-4]  # the walls are handled by `out`
-        swept = jnp.any(mask & geometry.segments_cross(prev_pos, p, segs))
-        return out | touch | swept
+        touch = state.active & ((dist[:, 0] <= r) | inside[:, 0])
+        # Obstacle edges are slot-major (M·V of them); the last four are the walls, handled above.
+        crossed = mask[:-4] & geometry.segments_cross(prev_pos, p, segs[:-4])
+        swept = jnp.any(crossed.reshape(state.centres.shape[0], -1), axis=1)
+        return touch | swept, wall
+
+    def _collides(self, prev_pos, state: EnvState, params: EnvParams, edges) -> jax.Array:
+        """Disk out of the map, disk touching an obstacle, inside one, or the step's segment
+        crossing an edge: any of `contacts`."""
+        obstacles, wall = self.contacts(prev_pos, state, params, edges)
+        return jnp.any(obstacles) | wall
 
     # ----------------------------------------------------------------- sensing
     def beam_angles(self, state: EnvState, params: EnvParams) -> jax.Array:
@@ -328,7 +360,8 @@ class NavEnv:
         k_sg, k_yaw, k_obs, k_noise = jax.random.split(key, 4)
         start, goal = self._sample_start_goal(k_sg, params)
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
-        obstacles = self._sample_obstacles(k_obs, start, goal, params)
+        obstacles = self._world.obstacles(k_obs, start, goal, params, self.max_obstacles,
+                                          self.max_vertices, self.placement_tries)
         state = EnvState(pos=start, yaw=yaw, goal=goal, time=jnp.int32(0), **obstacles)
         return self._observe(k_noise, state, params)[0], state
 
@@ -344,44 +377,6 @@ class NavEnv:
         corner = jnp.where(start < 0.5 * params.map_size, hi, lo)
         goal = jnp.where(jnp.any(ok), pick[1], corner)
         return start, goal
-
-    def _sample_obstacles(self, key, start, goal, params: EnvParams) -> dict[str, jax.Array]:
-        """Z = num_static + num_dynamic random star polygons, areas ~ N(ρL²/Z, (std·mean)²)
-        clipped, each placed at the first of `placement_tries` uniform centres that keeps it
-        `clearance` away from start and goal. An obstacle with no clear try is left out (see
-        tests/test_env.py for how rare that is)."""
-        M, V, K = self.max_obstacles, self.max_vertices, self.placement_tries
-        count = params.num_static + params.num_dynamic
-        mean_area = params.density * params.map_size**2 / jnp.maximum(count, 1)
-        k_area, k_nv, k_shape, k_pos, k_vel = jax.random.split(key, 5)
-        rel_area = jnp.clip(
-            1.0 + params.area_std * jax.random.normal(k_area, (M,)), params.area_min, params.area_max
-        )
-        num_vertices = jax.random.randint(k_nv, (M,), params.min_vertices, params.max_vertices + 1)
-        shape_fn = lambda k, a, n: geometry.star_polygon(k, a, n, V, params.irregularity, params.spikiness)
-        shapes = jax.vmap(shape_fn)(jax.random.split(k_shape, M), rel_area * mean_area, num_vertices)
-        cands = jax.random.uniform(k_pos, (M, K, 2), minval=0.0, maxval=params.map_size)
-
-        def clear(centres, shape):  # (K, 2), (V, 2) -> (K,)
-            points = jnp.concatenate([start - centres, goal - centres])  # in the shape's frame
-            dist, inside = geometry.polygon_clearance(points, shape)
-            ok = (dist >= params.clearance) & ~inside
-            return ok[:K] & ok[K:]
-
-        ok = jax.vmap(clear)(cands, shapes)  # (M, K)
-        centres = cands[jnp.arange(M), jnp.argmax(ok, axis=1)]
-        slot = jnp.arange(M)
-        active = (slot < count) & jnp.any(ok, axis=1)
-        dynamic = active & (slot >= params.num_static)
-        velocity = jax.random.uniform(k_vel, (M, 2), minval=-params.dynamic_speed, maxval=params.dynamic_speed)
-        return {
-            "centres": centres,
-            "shapes": shapes,
-            "num_vertices": num_vertices.astype(jnp.int32),
-            "active": active,
-            "dynamic": dynamic,
-            "velocity": jnp.where(dynamic[:, None], velocity, 0.0),
-        }
 
     # ----------------------------------------------------------------- validation
     def check_params(self, params: EnvParams) -> EnvParams:
@@ -418,6 +413,8 @@ class NavEnv:
         )
         need(0.0 <= p.irregularity < 1.0, f"irregularity must be in [0, 1), got {p.irregularity}")
         need(p.spikiness >= 0.0, f"spikiness must be >= 0, got {p.spikiness}")
+        need(0.0 < p.radius_min <= 1.0 <= p.radius_max, f"need 0 < radius_min <= 1 <= radius_max, got {p.radius_min}, {p.radius_max}")
+        need(p.area_scale > 0.0, f"area_scale must be > 0, got {p.area_scale}")
         need(p.dynamic_speed >= 0 and p.dynamic_noise >= 0, "dynamic_speed and dynamic_noise must be >= 0")
         need(0.0 < p.fov_half_angle <= math.pi, f"fov_half_angle must be in (0, π], got {p.fov_half_angle}")
         need(p.sensor_noise >= 0.0, f"sensor_noise must be >= 0 (0 turns it off), got {p.sensor_noise}")

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from jaxnav import agents, tao
+from jaxnav import agents, scenarios, tao
 from jaxnav.env import EnvParams, NavEnv
 from jaxnav.training import Episode, run_episode, seed_sharding
 
@@ -134,6 +134,27 @@ def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
         raise ValueError(f"{path}: the parameters do not match a {meta['algorithm']} policy with its settings")
     params = jax.tree.map(jnp.asarray, params)
     return hp, params, meta
+
+
+def policy_world(meta: dict) -> str:
+    """The world version a policy was trained on, from its policy.json (`world`, else the version
+    of its `env`; policies from before world versions name a bare scenario and are v0)."""
+    if "world" in meta:
+        return meta["world"]
+    return scenarios.split_name(meta.get("env", "training"))[1] or "v0"
+
+
+def scenarios_for(names: list[str], meta: dict) -> list[str]:
+    """The versioned scenarios on which to evaluate a policy: a bare name means the policy's own
+    world version, `all` its five scenarios, `all-vN` the five of world vN."""
+    out = []
+    for name in names:
+        base, version = scenarios.split_name(name)
+        if base == "all":
+            out += scenarios.scenario_names(version or policy_world(meta))
+        else:
+            out.append(scenarios.full_name(name, policy_world(meta)))
+    return list(dict.fromkeys(out))
 
 
 def policy_fn(hp: agents.HParams, params: dict):

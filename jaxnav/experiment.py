@@ -20,7 +20,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 import jaxnav
-from jaxnav import agents, evaluation, training
+from jaxnav import agents, evaluation, scenarios, training
 
 
 @dataclasses.dataclass
@@ -30,11 +30,24 @@ class RunConfig:
     algorithm: str = "tao_td3"
     seeds: int = 10
     episodes: int = 10_000  # per seed (paper)
-    env: str = "training"
+    env: str = "training"  # a bare name means the latest world version; stored versioned
     eval_every: int = 100  # episodes between evaluations (paper)
     eval_episodes: int = 30  # random `training` maps per evaluation (paper)
     seed: int = 0  # base seed; seed i uses fold_in(PRNGKey(seed), i)
     hp: dict = dataclasses.field(default_factory=dict)  # HParams overrides
+
+    def __post_init__(self):
+        self.env = scenarios.full_name(self.env)  # raises on an unknown scenario
+
+    @property
+    def world(self) -> str:
+        return scenarios.split_name(self.env)[1]
+
+    @classmethod
+    def from_json(cls, saved: dict) -> "RunConfig":
+        """A saved config.json; runs from before world versions named a bare scenario of v0."""
+        saved = dict(saved, env=scenarios.full_name(saved.get("env", "training"), "v0"))
+        return cls(**saved)
 
     def validate(self) -> None:
         if self.algorithm not in agents.ALGORITHMS:
@@ -43,7 +56,6 @@ class RunConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        jaxnav.make(self.env)  # raises on an unknown scenario
         self.hparams()  # raises on bad hyperparameters
 
     def hparams(self) -> agents.HParams:
@@ -67,7 +79,8 @@ class Run:
         self.sharding = training.seed_sharding(config.seeds, devices)
         self.hp = config.hparams()
         env, params = jaxnav.make(config.env)
-        _, eval_params = jaxnav.make("training")
+        # In-training evaluation on `training` of the run's own world version.
+        _, eval_params = jaxnav.make(f"training-{config.world}", env=env)
         self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
         self.init = jax.jit(jax.vmap(self.trainer.init))
         self.chunk = jax.jit(jax.vmap(self.trainer.train_chunk, in_axes=(0, None)), static_argnums=1)
@@ -132,7 +145,8 @@ def export_policy(path: str, config: RunConfig, ts: training.TrainState) -> str:
     """What acting needs, for every seed (`evaluation.policy_params`), into the folder `path`."""
     stacked = evaluation.policy_params(jax.device_get(ts.agent.params), config.hparams())
     evaluation.save_policies(path, stacked, config.hp, config.algorithm,
-                             {"episodes": int(ts.episode[0]), "seeds": config.seeds, "env": config.env})
+                             {"episodes": int(ts.episode[0]), "seeds": config.seeds, "env": config.env,
+                              "world": config.world})
     return path
 
 
@@ -162,7 +176,7 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         if not os.path.exists(cfg_path):
             raise FileNotFoundError(f"--resume: {out_dir} has no config.json (not a run folder)")
         with open(cfg_path) as f:
-            saved = json.load(f)
+            saved = RunConfig.from_json(json.load(f)).to_json()
         saved_cmp = {k: v for k, v in saved.items() if k != "episodes"}
         mine = {k: v for k, v in json.loads(json.dumps(config.to_json())).items() if k != "episodes"}
         if saved_cmp != mine:
@@ -182,7 +196,8 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
 
     done = int(ts.episode[0])
     n_dev = runner.sharding.mesh.size
-    log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} -> {out_dir}"
+    log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} "
+        f"(world {config.world}) -> {out_dir}"
         + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
         + (f" (resuming at episode {done})" if resume else ""))
     t_start, done_start = time.time(), done

@@ -45,12 +45,16 @@ def star_polygon(
     max_vertices: int,
     irregularity: float | jax.Array = 0.5,
     spikiness: float | jax.Array = 0.4,
+    radius_min: float | jax.Array = 0.2,
+    radius_max: float | jax.Array = 2.0,
 ) -> jax.Array:
     """A random polygon, star-shaped about the origin, scaled to an exact area.
 
     Vertices sit at sorted random angles (gaps drawn from `[1 - irregularity, 1 + irregularity]`
-    before normalising to 2π) with radii `1 + spikiness * N(0, 1)` clipped to [0.2, 2]; the ring is
-    then scaled about the origin to `area`. Star-shaped about the origin means simple, so the
+    before normalising to 2π) with radii `1 + spikiness * N(0, 1)` clipped to
+    `[radius_min, radius_max]` (relative to the unit radius, before scaling); the ring is
+    then scaled about the origin to `area`. A low floor and a high spikiness give deep pockets
+    between the spikes (world v1). Star-shaped about the origin means simple, so the
     shoelace area is the true area.
 
     key, area (), num_vertices () int, max_vertices static -> vertices (max_vertices, 2);
@@ -64,7 +68,7 @@ def star_polygon(
     # Angle of vertex i is the sum of the gaps before it, so the ring is sorted by construction.
     angles = (jnp.cumsum(gaps) - gaps) * (2.0 * jnp.pi / jnp.sum(gaps))
     angles = angles + jax.random.uniform(k_rot, (), minval=0.0, maxval=2.0 * jnp.pi)
-    radii = jnp.clip(1.0 + spikiness * jax.random.normal(k_rad, (max_vertices,)), 0.2, 2.0)
+    radii = jnp.clip(1.0 + spikiness * jax.random.normal(k_rad, (max_vertices,)), radius_min, radius_max)
     verts = radii[:, None] * jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)
     verts = jnp.where(live[:, None], verts, verts[0])
     scale = jnp.sqrt(area / polygon_area(verts, num_vertices))

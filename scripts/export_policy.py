@@ -21,7 +21,7 @@ def main() -> None:
     parser.add_argument("out")
     args = parser.parse_args()
     with open(os.path.join(args.run, "config.json")) as f:
-        config = RunConfig(**json.load(f))
+        config = RunConfig.from_json(json.load(f))
     runner = Run(config)
     ts = load_checkpoint(args.run, runner.initial_state())
     export_policy(args.out, config, ts)

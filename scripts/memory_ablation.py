@@ -36,7 +36,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="JSON of the results")
     args = p.parse_args()
-    hp, params, _ = evaluation.load_policies(args.policies)
+    hp, params, meta = evaluation.load_policies(args.policies)
     if not hp.recurrent:
         sys.exit(f"error: {args.policies} holds {hp.algorithm} policies; the ablation needs a recurrent one")
     bad = [k for k in args.keep if not 1 <= k <= hp.history]
@@ -48,7 +48,7 @@ def main() -> None:
     print("| scenario | observations kept | " + " | ".join(METRICS) + " |")
     print("|---|---|" + "---|" * len(METRICS))
     for name in args.env:
-        env, env_params = jaxnav.make(name)
+        env, env_params = jaxnav.make(evaluation.scenarios_for([name], meta)[0])  # bare: the policy's world
         goal = {}
         for h in args.keep:
             per_episode = evaluation.evaluate(env, env_params, hp, params, keys, keep=h)

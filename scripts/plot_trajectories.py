@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, evaluation, tao  # noqa: E402
+from jaxnav import agents, evaluation, scenarios, tao  # noqa: E402
 from jaxnav.render import ALGO_COLORS as COLORS, draw_state  # noqa: E402
 from eval import find_policies  # noqa: E402
 
@@ -62,9 +62,13 @@ def main() -> None:
     found = find_policies(args.policies, args.algos)
     if not found:
         sys.exit(f"error: no policies for {args.algos} in {args.policies}")
+    loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
+    worlds_ = {evaluation.policy_world(meta) for _, _, meta in loaded.values()}
+    if len(worlds_) > 1 and scenarios.split_name(args.env)[1] is None:
+        sys.exit(f"error: the policies come from worlds {sorted(worlds_)}; name the scenario's version (--env {args.env}-v1)")
+    args.env = evaluation.scenarios_for([args.env], next(iter(loaded.values()))[2])[0]
     env, params = jaxnav.make(args.env)
     keys = evaluation.episode_keys(args.seed, args.search)
-    loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
     ones = {a: (hp, jax.tree.map(lambda x: x[args.policy_seed], ps)) for a, (hp, ps, _) in loaded.items()}
     outcomes = {a: evaluation.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys)
                 for a, (hp, one) in ones.items()}

@@ -28,8 +28,8 @@ def test_density_of_generated_maps_is_near_rho(maps):
     for name, (params, _, st) in maps.items():
         areas = np.array([[polygon_area_ref(st.shapes[m, j, : st.num_vertices[m, j]]) if st.active[m, j] else 0.0
                            for j in range(ENV.max_obstacles)] for m in range(200)])
-        coverage = areas.sum(1) / params.map_size**2
-        assert abs(coverage.mean() - params.density) < 0.03 * params.density, name
+        coverage = areas.sum(1) / params.map_size**2  # v1 scales areas up so that the union covers ρ
+        assert abs(coverage.mean() - params.area_scale * params.density) < 0.03 * params.density, name
         count = params.num_static + params.num_dynamic
         # Obstacles with no clear placement are left out: that must be rare.
         assert (st.active.sum(1) == count).mean() > 0.998, name
@@ -253,11 +253,19 @@ def test_stacked_scenario_params_equal_each_scenario_alone():
 @pytest.mark.parametrize("overrides, needle", [
     ({"density": 1.5}, "density"), ({"density": 0.0}, "density"), ({"num_static": -1}, "num_static"),
     ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"), ({"max_steps": 0}, "max_steps"),
-    ({"sensor_noise": -0.1}, "sensor_noise"), ({"max_vertices": 11}, "max_vertices"), ({"max_range": 0.0}, "max_range"),
+    ({"sensor_noise": -0.1}, "sensor_noise"), ({"max_vertices": 17}, "max_vertices"), ({"max_range": 0.0}, "max_range"),
+    ({"radius_min": 0.0}, "radius_min"), ({"radius_max": 0.5}, "radius_max"), ({"area_scale": -1.0}, "area_scale"),
 ])
 def test_invalid_settings_raise_a_clear_error(overrides, needle):
     with pytest.raises(ValueError, match=needle):
         jaxnav.make("training", **overrides)
+
+
+def test_the_vertex_cap_is_the_worlds():
+    with pytest.raises(ValueError, match=r"max_vertices <= 10 \(NavEnv.max_vertices\)"):
+        jaxnav.make("training-v0", max_vertices=11)
+    env, params = jaxnav.make("training-v0", env=NavEnv(world="v0", max_vertices=12), max_vertices=12)
+    assert env.max_vertices == 12 and params.max_vertices == 12
 
 
 def test_unknown_scenario_field_and_bad_action_shape():

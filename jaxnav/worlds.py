@@ -1,0 +1,126 @@
+"""How a map's obstacles are made: one function per world version.
+
+A world is the rule that turns a key, a start, a goal and `EnvParams` into the obstacle arrays of
+`EnvState`; everything else (sensor, dynamics, reward, limits, Table I counts) is the
+environment's and is the same in every world. `NavEnv(world="v1")` calls `WORLDS["v1"].obstacles`
+at reset. A further world is a new function and a new `World` entry here, not an edit of the
+environment.
+
+* **v0**, the first reading of the paper (SPEC §2): star polygons of 5-10 vertices, kept 1 m clear
+  of start and goal, centres uniform in the map (obstacles may overhang the walls), areas summing
+  to ρL² in expectation. Kept bit for bit: the committed results were trained on it.
+* **v1**, the paper's words read literally (SPEC §2, "World versions"): an obstacle is resampled
+  only when it overlaps the UAV's footprint at start or goal (0.3 m), every obstacle lies inside
+  the map, the mean covered fraction (union inside the map) is ρ (a calibrated area scale per
+  scenario), and the polygons are strongly non-convex (more vertices, spikier radii, a lower
+  radius floor), fixed from geometry alone before any training (`scripts/world_stats.py`).
+
+Every function works on one map and is `vmap`-ed by the caller. M = max obstacles, V = max vertices,
+K = placement tries (static sizes of `NavEnv`).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from jaxnav import geometry
+
+
+def _areas_shapes(key, params, M: int, V: int):
+    """Obstacle areas ~ N(mean, (std·mean)²) clipped, mean = area_scale·ρL²/Z, and star polygons
+    of those exact areas -> keys left for placement, num_vertices (M,), shapes (M, V, 2)."""
+    count = params.num_static + params.num_dynamic
+    mean_area = params.area_scale * params.density * params.map_size**2 / jnp.maximum(count, 1)
+    k_area, k_nv, k_shape, k_pos, k_vel = jax.random.split(key, 5)
+    rel_area = jnp.clip(
+        1.0 + params.area_std * jax.random.normal(k_area, (M,)), params.area_min, params.area_max
+    )
+    num_vertices = jax.random.randint(k_nv, (M,), params.min_vertices, params.max_vertices + 1)
+
+    def shape_fn(k, a, n):
+        return geometry.star_polygon(k, a, n, V, params.irregularity, params.spikiness,
+                                     params.radius_min, params.radius_max)
+
+    shapes = jax.vmap(shape_fn)(jax.random.split(k_shape, M), rel_area * mean_area, num_vertices)
+    return (k_pos, k_vel), num_vertices, shapes
+
+
+def _clear_of(start, goal, clearance, centres, shape, K: int):
+    """Which of the candidate centres (K, 2) keep `shape` (V, 2) at least `clearance` from both
+    start and goal, neither inside it -> (K,) bool."""
+    points = jnp.concatenate([start - centres, goal - centres])  # in the shape's frame
+    dist, inside = geometry.polygon_clearance(points, shape)
+    ok = (dist >= clearance) & ~inside
+    return ok[:K] & ok[K:]
+
+
+def _finish(key_vel, ok, cands, shapes, num_vertices, params, M: int) -> dict[str, jax.Array]:
+    """Place each obstacle at its first clear candidate (left out if none) and draw the dynamic
+    ones' velocities -> the obstacle fields of `EnvState`."""
+    count = params.num_static + params.num_dynamic
+    centres = cands[jnp.arange(M), jnp.argmax(ok, axis=1)]
+    slot = jnp.arange(M)
+    active = (slot < count) & jnp.any(ok, axis=1)
+    dynamic = active & (slot >= params.num_static)
+    velocity = jax.random.uniform(key_vel, (M, 2), minval=-params.dynamic_speed, maxval=params.dynamic_speed)
+    return {
+        "centres": centres,
+        "shapes": shapes,
+        "num_vertices": num_vertices.astype(jnp.int32),
+        "active": active,
+        "dynamic": dynamic,
+        "velocity": jnp.where(dynamic[:, None], velocity, 0.0),
+    }
+
+
+def obstacles_v0(key, start, goal, params, M: int, V: int, K: int) -> dict[str, jax.Array]:
+    """World v0: Z = num_static + num_dynamic star polygons, each placed at the first of K uniform
+    centres in the map that keeps it `clearance` away from start and goal. An obstacle with no
+    clear try is left out (< 0.2% of maps, tests/test_env.py)."""
+    (k_pos, k_vel), num_vertices, shapes = _areas_shapes(key, params, M, V)
+    cands = jax.random.uniform(k_pos, (M, K, 2), minval=0.0, maxval=params.map_size)
+    ok = jax.vmap(lambda c, s: _clear_of(start, goal, params.clearance, c, s, K))(cands, shapes)
+    return _finish(k_vel, ok, cands, shapes, num_vertices, params, M)
+
+
+def obstacles_v1(key, start, goal, params, M: int, V: int, K: int) -> dict[str, jax.Array]:
+    """World v1: as v0, but each candidate centre is uniform over the positions that keep the
+    whole polygon inside the map (its bounding box within [0, L]²), and `clearance` is the
+    UAV's footprint plus a margin (0.3 m), so only a real overlap with start or goal resamples."""
+    (k_pos, k_vel), num_vertices, shapes = _areas_shapes(key, params, M, V)
+    lo = -jnp.min(shapes, axis=1)  # (M, 2): the centre may not come nearer the walls than this
+    hi = params.map_size - jnp.max(shapes, axis=1)
+    u = jax.random.uniform(k_pos, (M, K, 2))
+    # A polygon wider than the map (impossible at the Table I densities) is centred on that axis.
+    cands = jnp.where((hi > lo)[:, None], lo[:, None] + u * (hi - lo)[:, None], 0.5 * params.map_size)
+    ok = jax.vmap(lambda c, s: _clear_of(start, goal, params.clearance, c, s, K))(cands, shapes)
+    return _finish(k_vel, ok, cands, shapes, num_vertices, params, M)
+
+
+@dataclasses.dataclass(frozen=True)
+class World:
+    """A world version: its obstacle rule, the vertex cap it needs, the `EnvParams` values in
+    which it differs from the defaults, and the area scale of each Table I scenario."""
+
+    name: str
+    obstacles: Callable
+    max_vertices: int
+    params: dict
+    area_scale: dict
+
+
+# The v1 obstacle settings, fixed from geometry alone before any v1 training (the figures and the
+# command that prints them are in results/worlds.md). The area scales make the mean covered
+# fraction (union inside the map, rasterised) equal ρ: `python scripts/world_stats.py --calibrate --maps 400`.
+V1_PARAMS = dict(clearance=0.3, min_vertices=8, max_vertices=16, spikiness=0.8, radius_min=0.15,
+                 radius_max=2.0)
+V1_AREA_SCALE = {"static1": 1.196, "training": 1.284, "static2": 1.392, "static3": 1.531, "dynamic": 1.167}
+
+WORLDS: dict[str, World] = {
+    "v0": World("v0", obstacles_v0, 10, {}, {}),
+    "v1": World("v1", obstacles_v1, 16, V1_PARAMS, V1_AREA_SCALE),
+}
+LATEST = "v1"

@@ -1,0 +1,119 @@
+"""The geometry of each world's maps, measured on generated maps with `jaxnav.mapstats`:
+
+    python scripts/world_stats.py --out results/worlds.md     # every scenario of every version
+    python scripts/world_stats.py --calibrate                 # v1's area scales (covered = ρ)
+
+Per scenario: the obstacles' median solidity (area / hull area), median deepest pocket and the
+share with a pocket deeper than 0.5 m; the covered fraction of the map (union inside the map,
+rasterised at 5 cm) against ρ; obstacles left out for want of a clear placement; the share of maps
+whose goal a UAV disk can reach from the start (flood fill on the raster, conservative by a cell).
+The v1 targets (SPEC §2, issue 11) are checked on `training-v1` and the script exits 1 if they fail.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import jax
+import numpy as np
+
+import jaxnav
+from jaxnav import mapstats, scenarios, worlds
+
+TARGETS = {"median solidity <=": 0.70, "median deepest pocket >=": 0.8, "share of pockets > 0.5 m >=": 0.60}
+COVER_TOLERANCE = 0.02
+
+
+def sample_maps(name: str, num_maps: int, seed: int, **overrides):
+    """num_maps reset states of a scenario (keys from `seed`), as NumPy."""
+    env, params = jaxnav.make(name, **overrides)
+    keys = jax.random.split(jax.random.PRNGKey(seed), num_maps)
+    _, states = jax.jit(jax.vmap(env.reset_env, in_axes=(0, None)))(keys, params)
+    return params, jax.tree.map(np.asarray, jax.device_get(states))
+
+
+def stats(name: str, num_maps: int, seed: int, cell: float, reach_maps: int) -> dict:
+    params, st = sample_maps(name, num_maps, seed)
+    polys = [p for i in range(num_maps) for p in mapstats.polygons(st, i)]
+    sol = np.array([mapstats.solidity(p) for p in polys])
+    pocket = np.array([mapstats.deepest_pocket(p) for p in polys])
+    cov = mapstats.covered(st, params.map_size, cell)
+    expected = num_maps * (params.num_static + params.num_dynamic)
+    reach = [mapstats.reachable(mapstats.occupancy(mapstats.polygons(st, i), params.map_size, cell), params.map_size,
+                                params.uav_radius, st.pos[i], st.goal[i]) for i in range(min(reach_maps, num_maps))]
+    return {
+        "scenario": name, "rho": params.density, "obstacles": len(polys),
+        "solidity": float(np.median(sol)), "pocket": float(np.median(pocket)),
+        "pocket>0.5": float(np.mean(pocket > 0.5)), "covered": float(cov.mean()),
+        "covered_ci": float(1.96 * cov.std(ddof=1) / np.sqrt(num_maps)),
+        "left_out": 1.0 - len(polys) / expected, "reachable": float(np.mean(reach)),
+        "vertices": f"{params.min_vertices}-{params.max_vertices}",
+    }
+
+
+def calibrate(name: str, num_maps: int, seed: int, cell: float, iters: int = 8) -> tuple[float, float]:
+    """The area scale whose mean covered fraction is ρ (secant on common random maps)."""
+    _, base = sample_maps(name, 1, seed)
+    rho = scenarios.SCENARIOS[scenarios.split_name(name)[0]][2]
+    f = lambda c: mapstats.covered(sample_maps(name, num_maps, seed, area_scale=c)[1], 10.0, cell).mean() - rho
+    c0, c1 = 1.0, 1.5
+    f0, f1 = f(c0), f(c1)
+    for _ in range(iters):
+        if abs(f1) < 1e-3 or f1 == f0:
+            break
+        c0, c1, f0 = c1, c1 - f1 * (c1 - c0) / (f1 - f0), f1
+        f1 = f(c1)
+    return c1, f1 + rho
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--maps", type=int, default=300, help="maps per scenario")
+    p.add_argument("--reach-maps", type=int, default=200, help="maps per scenario for the reachability flood fill")
+    p.add_argument("--seed", type=int, default=2024, help="seed of the maps (not one the evaluation uses)")
+    p.add_argument("--cell", type=float, default=0.05, help="raster cell, m")
+    p.add_argument("--versions", nargs="+", default=list(worlds.WORLDS))
+    p.add_argument("--calibrate", action="store_true", help="print v1's area scales instead")
+    p.add_argument("--out", default=None, help="also write the table (markdown) here")
+    args = p.parse_args(argv)
+
+    if args.calibrate:
+        for name in scenarios.scenario_names("v1"):
+            c, cov = calibrate(name, args.maps, args.seed, args.cell)
+            print(f"{name}: area_scale {c:.3f} -> covered {cov:.4f} (rho {scenarios.SCENARIOS[name[:-3]][2]})", flush=True)
+        return 0
+
+    cols = ["scenario", "vertices", "obstacles", "solidity", "pocket", "pocket>0.5", "rho", "covered",
+            "left_out", "reachable"]
+    lines = [f"`python scripts/world_stats.py --maps {args.maps} --reach-maps {args.reach_maps} --seed {args.seed}`"
+             f" ({args.maps} maps per scenario, raster {args.cell * 100:.0f} cm)", "",
+             "| scenario | vertices | obstacles | median solidity | median deepest pocket (m) | pockets > 0.5 m "
+             "| ρ | covered fraction | left out | goal reachable |",
+             "|" + "---|" * len(cols)]
+    ok = True
+    for version in args.versions:
+        for name in scenarios.scenario_names(version):
+            s = stats(name, args.maps, args.seed, args.cell, args.reach_maps)
+            lines.append(f"| {s['scenario']} | {s['vertices']} | {s['obstacles']} | {s['solidity']:.2f} | {s['pocket']:.2f} "
+                         f"| {s['pocket>0.5']:.0%} | {s['rho']:.2f} | {s['covered']:.3f} ± {s['covered_ci']:.3f} "
+                         f"| {s['left_out']:.2%} | {s['reachable']:.1%} |")
+            print(lines[-1], flush=True)
+            if version == "v1":
+                ok &= abs(s["covered"] - s["rho"]) <= COVER_TOLERANCE
+                if s["scenario"] == "training-v1":
+                    ok &= s["solidity"] <= TARGETS["median solidity <="]
+                    ok &= s["pocket"] >= TARGETS["median deepest pocket >="]
+                    ok &= s["pocket>0.5"] >= TARGETS["share of pockets > 0.5 m >="]
+    verdict = ("v1 meets its targets" if ok else "v1 MISSES a target") + (
+        f" (training-v1: median solidity <= 0.70, median deepest pocket >= 0.8 m, >= 60% of pockets > 0.5 m;"
+        f" every v1 scenario: covered within ±{COVER_TOLERANCE} of ρ)")
+    lines += ["", verdict]
+    print(verdict)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write("\n".join(lines) + "\n")
+    return 0 if ok or "v1" not in args.versions else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

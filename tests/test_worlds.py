@@ -1,0 +1,162 @@
+"""World versions: v0 pinned bit for bit, v1's rules on many random maps, names, map statistics."""
+import hashlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import mapstats, scenarios, worlds
+from reference import point_in_polygon_ref, point_segment_distance_ref
+
+# sha256 (first 16 hex digits) of 8 resets and 120 auto-reset steps of fixed actions per scenario,
+# computed with the code that trained the committed v0 results (git 9b92290, before world versions),
+# under this suite's compiler settings (conftest.py: LLVM level 0, which rounds differently from
+# the default level, so the digests are those of the same program compiled the same way).
+V0_DIGESTS = {
+    "static1": "42389d6e381d5286",
+    "training": "eaaf90c18ca9afa3",
+    "static2": "a6fd235d3fe46e56",
+    "static3": "04d81a75f16ea417",
+    "dynamic": "6aeb9ebeb2378a88",
+}
+
+
+def _digest(name: str) -> str:
+    env, params = jaxnav.make(name)
+    keys = jax.random.split(jax.random.PRNGKey(7), 8)
+    obs, st = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    h = hashlib.sha256()
+    for a in (obs, st.pos, st.yaw, st.goal, st.centres, st.shapes[:, :, :10], st.num_vertices, st.active, st.velocity):
+        h.update(np.asarray(a).tobytes())
+    act = jnp.stack([jnp.sin(jnp.arange(8.0)), jnp.cos(jnp.arange(8.0))], -1)
+
+    def body(st, k):
+        obs, st, r, d, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(jax.random.split(k, 8), st, act, params)
+        return st, (obs, r, d)
+
+    _, outs = jax.lax.scan(body, st, jax.random.split(jax.random.PRNGKey(3), 120))
+    for a in outs:
+        h.update(np.asarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+@pytest.mark.parametrize("scenario", list(V0_DIGESTS))
+def test_v0_is_unchanged_bit_for_bit(scenario):
+    assert _digest(f"{scenario}-v0") == V0_DIGESTS[scenario]
+
+
+def test_names_carry_the_version_and_bare_means_latest():
+    assert worlds.LATEST == "v1"
+    assert scenarios.full_name("training") == "training-v1"
+    assert scenarios.full_name("training", "v0") == "training-v0"
+    assert scenarios.full_name("static3-v0", "v1") == "static3-v0"  # an explicit version wins
+    assert scenarios.scenario_names("v0") == ["static1-v0", "training-v0", "static2-v0", "static3-v0", "dynamic-v0"]
+    env0, p0 = jaxnav.make("training-v0")
+    env1, p1 = jaxnav.make("training")
+    assert (env0.world, env0.max_vertices, p0.clearance) == ("v0", 10, 1.0)
+    assert (env1.world, env1.max_vertices, p1.clearance) == ("v1", 16, 0.3)
+    assert p1.area_scale == worlds.V1_AREA_SCALE["training"]
+    assert env1.default_params == p1 and env0.default_params == p0
+    with pytest.raises(ValueError, match="unknown scenario 'training-v9'"):
+        jaxnav.make("training-v9")
+    with pytest.raises(ValueError, match="belongs to world v1, but env is world v0"):
+        jaxnav.make("training-v1", env=env0)
+    with pytest.raises(ValueError, match="world='v7' is unknown"):
+        jaxnav.NavEnv(world="v7")
+
+
+@pytest.fixture(scope="module")
+def v1_maps():
+    out = {}
+    for name in scenarios.scenario_names("v1"):
+        env, params = jaxnav.make(name)
+        keys = jax.random.split(jax.random.PRNGKey(11), 400)
+        _, st = jax.jit(jax.vmap(env.reset_env, in_axes=(0, None)))(keys, params)
+        out[name] = (env, params, jax.tree.map(np.asarray, st))
+    return out
+
+
+def test_v1_obstacles_lie_inside_the_map(v1_maps):
+    for name, (env, params, st) in v1_maps.items():
+        verts = st.centres[:, :, None, :] + st.shapes  # padding repeats vertex 0, so it is covered
+        inside = (verts >= 0.0) & (verts <= params.map_size)
+        assert np.all(inside.all(axis=(-1, -2)) | ~st.active), name
+
+
+def test_v1_start_and_goal_clear_by_the_footprint_only(v1_maps):
+    near = 0
+    for name, (env, params, st) in v1_maps.items():
+        for i in range(0, st.pos.shape[0], 4):
+            for j in np.flatnonzero(st.active[i]):
+                poly = (st.centres[i, j] + st.shapes[i, j, : st.num_vertices[i, j]]).astype(np.float64)
+                for p in (st.pos[i], st.goal[i]):
+                    d = min(point_segment_distance_ref(p, poly[k], poly[(k + 1) % len(poly)]) for k in range(len(poly)))
+                    assert not point_in_polygon_ref(p, poly) and d >= params.clearance - 1e-4, (name, i, j, d)
+                    near += d < 1.0
+    # v0 kept 1 m; v1 lets obstacles come much closer, so many do.
+    assert near > 50
+
+
+def test_v1_fills_its_slots_and_uses_the_vertex_cap(v1_maps):
+    for name, (env, params, st) in v1_maps.items():
+        count = params.num_static + params.num_dynamic
+        left_out = 1.0 - st.active[:, :count].mean()
+        assert left_out < 0.002, (name, left_out)
+        assert not st.active[:, count:].any()
+        nv = st.num_vertices[:, :count]
+        assert nv.min() == params.min_vertices == 8 and nv.max() == params.max_vertices == 16 == env.max_vertices
+
+
+def test_v1_covered_fraction_is_rho(v1_maps):
+    """The calibration holds on maps it was not fitted on (other seed), at 10 cm raster."""
+    for name, (env, params, st) in v1_maps.items():
+        cov = mapstats.covered(jax.tree.map(lambda a: a[:150], st), params.map_size, 0.1)
+        assert abs(cov.mean() - params.density) < 0.025, (name, cov.mean())
+
+
+def test_v1_is_far_less_convex_than_v0():
+    figs = {}
+    for version in ("v0", "v1"):
+        env, params = jaxnav.make(f"training-{version}")
+        _, st = jax.vmap(env.reset_env, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(5), 40), params)
+        st = jax.tree.map(np.asarray, st)
+        polys = [p for i in range(40) for p in mapstats.polygons(st, i)]
+        figs[version] = (np.median([mapstats.solidity(p) for p in polys]),
+                         np.median([mapstats.deepest_pocket(p) for p in polys]))
+    assert figs["v1"][0] <= 0.70 < figs["v0"][0]
+    assert figs["v1"][1] >= 0.8 > figs["v0"][1]
+
+
+# ------------------------------------------------------------------ map statistics
+
+
+def test_solidity_and_pocket_of_known_shapes():
+    square = np.array([[0, 0], [2, 0], [2, 2], [0, 2]], float)
+    assert mapstats.solidity(square) == pytest.approx(1.0)
+    assert mapstats.deepest_pocket(square) == pytest.approx(0.0, abs=1e-12)
+    # A 4 x 4 square with a 2 x 3 notch cut from the middle of its top edge (a U).
+    u = np.array([[0, 0], [4, 0], [4, 4], [3, 4], [3, 1], [1, 1], [1, 4], [0, 4]], float)
+    assert mapstats.solidity(u) == pytest.approx((16 - 6) / 16)
+    assert mapstats.deepest_pocket(u) == pytest.approx(3.0)
+    # A triangle notch: the reflex vertex sits 1.5 below the hull edge.
+    v = np.array([[0, 0], [4, 0], [4, 3], [2, 1.5], [0, 3]], float)
+    assert mapstats.deepest_pocket(v) == pytest.approx(1.5)
+    assert mapstats.solidity(v) == pytest.approx((12 - 3) / 12)
+    hull = mapstats.convex_hull(u)
+    assert mapstats.area(hull) == pytest.approx(16.0)
+
+
+def test_occupancy_and_reachability_on_hand_built_maps():
+    box = np.array([[2, 2], [4, 2], [4, 6], [2, 6]], float)
+    occ = mapstats.occupancy([box, box + 1.0], 10.0, 0.05)  # overlapping boxes: union 8 + 8 - 3
+    assert occ.mean() == pytest.approx(13.0 / 100.0, abs=2e-3)
+    wall = np.array([[4.9, 0], [5.1, 0], [5.1, 10], [4.9, 10]], float)
+    occ = mapstats.occupancy([wall], 10.0, 0.05)
+    assert not mapstats.reachable(occ, 10.0, 0.2, (2, 5), (8, 5))
+    assert mapstats.reachable(occ, 10.0, 0.2, (2, 5), (2, 8))
+    gap = [wall * [1, 0.45], wall * [1, 0.45] + [0, 5.5]]  # a 1 m gap at y in [4.5, 5.5]
+    occ = mapstats.occupancy(gap, 10.0, 0.05)
+    assert mapstats.reachable(occ, 10.0, 0.2, (2, 5), (8, 5))
+    assert not mapstats.reachable(occ, 10.0, 0.6, (2, 5), (8, 5))  # the disk no longer fits
