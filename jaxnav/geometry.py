@@ -175,3 +175,39 @@ def cast_rays(
     in_range = best * max_range > 1.0
     dist = jnp.where(in_range, 1.0 / jnp.where(in_range, best, 1.0), max_range)
     return jnp.where(touching, 0.0, jnp.minimum(dist, max_range))
+
+
+def nearest_segment(
+    origin: jax.Array,
+    angles: jax.Array,
+    segments: jax.Array,
+    mask: jax.Array,
+    max_range: float | jax.Array,
+) -> jax.Array:
+    """Which segment each ray hits first: the index whose distance `cast_rays` reads.
+
+    origin (2,), angles (N,), segments (E, 2, 2), mask (E,), max_range () -> (N,) int32, -1 where
+    `cast_rays` reads `max_range` (nothing hit within range).
+
+    The same arithmetic as `cast_rays` (inverse distances, the same degenerate cases), laid out as a
+    plain (N, E) array and reduced with an argmax instead of a running max, so the hit/miss decision
+    is `cast_rays`' and the named segment lies at `cast_rays`' distance. Equal float32 inverse
+    distances go to the lowest index; a ray through a vertex shared by two edges may name either
+    (their distances agree to float32 rounding). An origin on an unmasked segment, where
+    `cast_rays` reads 0 on every ray, names the first such segment on every ray. Slower than
+    `cast_rays` (see its docstring); meant for analysis, not the step.
+    """
+    c, s = jnp.cos(angles)[:, None], jnp.sin(angles)[:, None]
+    rel = segments - origin
+    px, py, qx, qy = rel[:, 0, 0], rel[:, 0, 1], rel[:, 1, 0], rel[:, 1, 1]
+    cpq = px * qy - py * qx
+    through = jnp.abs(cpq) <= _COLLINEAR_EPS * (px * px + py * py + qx * qx + qy * qy)
+    on_segment = mask & through & (px * qx + py * qy <= 0)
+    inv_cpq = jnp.where(mask & ~through, 1.0 / jnp.where(through, 1.0, cpq), 0.0)
+    w0 = c * py - s * px  # (N, E)
+    w1 = c * qy - s * qx
+    inv = jnp.where(w0 * w1 <= 0, (w1 - w0) * inv_cpq, 0.0)
+    best = jnp.max(inv, axis=1)
+    hit = jnp.maximum(best, 0.0) * max_range > 1.0  # cast_rays' running max starts at 0
+    idx = jnp.where(hit, jnp.argmax(inv, axis=1), -1)
+    return jnp.where(jnp.any(on_segment), jnp.argmax(on_segment), idx).astype(jnp.int32)

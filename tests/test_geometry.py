@@ -153,3 +153,49 @@ def test_segments_cross_matches_reference_including_touching_and_collinear():
         got = np.asarray(geometry.segments_cross(jnp.asarray(p0), jnp.asarray(p1), jnp.asarray(segs)))
         want = [segments_intersect_ref(p0, p1, s[0], s[1]) for s in segs]
         np.testing.assert_array_equal(got, want)
+
+
+nearest = jax.jit(geometry.nearest_segment)
+
+
+def test_nearest_segment_names_the_segment_cast_rays_reads_on_random_segments():
+    rng = np.random.default_rng(5)
+    checked = hits = 0
+    for scene in range(150):
+        E = int(rng.integers(1, 40))
+        segs = rng.uniform(0, 10, (E, 2, 2)).astype(np.float32)
+        mask = rng.random(E) < 0.8
+        origin = rng.uniform(0, 10, 2).astype(np.float32)
+        angles = rng.uniform(-np.pi, np.pi, 64).astype(np.float32)
+        idx = np.asarray(nearest(origin, angles, segs, mask, R))
+        dist = np.asarray(cast(origin, angles, segs, mask, R))
+        assert idx.dtype == np.int32
+        np.testing.assert_array_equal(idx >= 0, dist < R, err_msg=f"scene {scene}")  # cast_rays' decision
+        assert np.all(mask[idx[idx >= 0]])
+        want = cast_rays_ref(origin, angles, segs, mask, R)
+        ok = grazing_margin(origin, angles, segs, mask) > 1e-5
+        np.testing.assert_array_equal(idx[ok] >= 0, want[ok] < R)
+        for i in np.flatnonzero(ok & (idx >= 0)):  # the named segment alone, in float64, is the nearest hit
+            one = np.zeros(E, bool)
+            one[idx[i]] = True
+            alone = cast_rays_ref(origin, angles[i:i + 1], segs, one, R)[0]
+            np.testing.assert_allclose(alone, want[i], atol=1e-4, rtol=0, err_msg=f"scene {scene} ray {i}")
+            np.testing.assert_allclose(alone, dist[i], atol=1e-4, rtol=0)
+            hits += 1
+        checked += ok.sum()
+    assert checked > 7000 and hits > 2000
+
+
+def test_nearest_segment_degenerate_cases():
+    segs = square_segments()  # edges: 0 bottom (y=-1), 1 right (x=4), 2 top (y=1), 3 left (x=2)
+    on = jnp.ones(4, bool)
+    # Straight at the left edge, and away from the square.
+    np.testing.assert_array_equal(nearest(jnp.zeros(2), jnp.array([0.0, np.pi]), segs, on, R), [3, -1])
+    # Through the corner (2, -1) shared by edges 3 and 0: either one (a float32 tie), not a miss.
+    assert int(nearest(jnp.array([1.0, -2.0]), jnp.array([np.pi / 4]), segs, on, R)[0]) in (0, 3)
+    # Along the top edge's line from (0, 1): grazes edge 2, hits edge 3 at its end (2, 1).
+    np.testing.assert_array_equal(nearest(jnp.array([0.0, 1.0]), jnp.array([0.0]), segs, on, R), [3])
+    # Masked, out of range, and an origin on edge 2 (cast_rays reads 0 everywhere).
+    np.testing.assert_array_equal(nearest(jnp.zeros(2), jnp.array([0.0]), segs, jnp.array([1, 1, 1, 0], bool), R), [1])
+    np.testing.assert_array_equal(nearest(jnp.zeros(2), jnp.array([0.0]), segs, on, 1.5), [-1])
+    np.testing.assert_array_equal(nearest(jnp.array([3.0, 1.0]), jnp.linspace(-np.pi, np.pi, 5), segs, on, R), [2] * 5)
