@@ -136,7 +136,7 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
                           "--out", str(out), "--latency"]) == 0
     assert evaluation._evaluate._cache_size() == compiled + 1  # both scenarios share one program
     report = json.loads((out / "eval.json").read_text())
-    res = report["results"]["static1"]["td3"]
+    res = report["results"]["static1-v0"]["td3"]  # a policy.json without a world is from v0
     assert len(res["per_seed"]["goal_rate"]) == 2
     assert 0 < report["latency_ms"]["td3"]["batch1"] < 1000
     for s in range(2):
@@ -153,6 +153,18 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     meta = tmp_path / "pol" / "td3" / "policy.json"
     meta.write_text(json.dumps({"algorithm": "tao_td3", "hp": {}}))
     assert eval_cli.main(["--policies", pol, "--episodes", "2", "--env", "static1"]) == 2
+
+
+def test_bare_scenario_names_mean_the_policys_own_world():
+    v0, v1 = {"env": "training"}, {"env": "training-v1", "world": "v1"}
+    assert evaluation.policy_world(v0) == "v0" and evaluation.policy_world({}) == "v0"
+    assert evaluation.policy_world(v1) == "v1"
+    assert evaluation.scenarios_for(["training"], v0) == ["training-v0"]
+    assert evaluation.scenarios_for(["training", "static3-v0"], v1) == ["training-v1", "static3-v0"]
+    assert evaluation.scenarios_for(["all"], v1) == jaxnav.scenario_names("v1")
+    assert evaluation.scenarios_for(["all-v0", "static1-v0"], v1) == jaxnav.scenario_names("v0")
+    with pytest.raises(ValueError, match="unknown scenario"):
+        evaluation.scenarios_for(["all-v7"], v1)
 
 
 def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_present():

@@ -63,6 +63,13 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     jax.tree.map(np.testing.assert_array_equal, params["actor"], full.agent.params["actor"])
 
 
+def test_runs_name_their_world_and_old_run_folders_are_v0():
+    assert RunConfig().env == "training-v1" and RunConfig().world == "v1"
+    assert RunConfig(env="static3-v0").world == "v0"
+    old = RunConfig.from_json({"algorithm": "td3", "seeds": 2, "episodes": 4, "env": "training", "hp": {}})
+    assert old.env == "training-v0"  # config.json written before world versions
+
+
 def test_bad_run_settings_fail_clearly(tmp_path):
     with pytest.raises(ValueError, match="algorithm"):
         RunConfig(algorithm="ppo").validate()
