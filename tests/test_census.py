@@ -1,0 +1,294 @@
+"""Census of episode ends: contacts, visibility, the recorder against `rollouts`, and the classes
+on hand-built maps where the answer is known."""
+import itertools
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import agents, census, evaluation
+from jaxnav.census import Record
+from test_env import ENV, empty_state
+
+M = ENV.max_obstacles
+
+
+def square(cx, cy, h):
+    return [[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h]]
+
+
+def box(x0, x1, y0, y1):
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+# ---------------------------------------------------------------- NavEnv.contacts
+
+
+def test_contacts_name_the_slot_that_was_hit():
+    params = jaxnav.make("training", num_static=0, uav_radius=0.2)[1]
+    spike = [[5.0, 3.0], [5.01, 3.0], [5.005, 7.0]]  # 1 cm wide, across y = 5
+    obstacles = [box(7.0, 8.0, 4.0, 6.0), box(2.0, 3.0, 0.3, 1.3), spike, box(8.5, 9.5, 8.5, 9.5)]
+    base = empty_state(params, [1.0, 1.0], 0.0, [9.0, 1.0], obstacles)
+    base = base.replace(active=base.active.at[3].set(False))  # slot 3 exists in the arrays only
+    contacts = jax.jit(lambda prev, pos: ENV.contacts(prev, base.replace(pos=pos), params))
+    collides = jax.jit(lambda prev, pos: ENV._collides(prev, base.replace(pos=pos), params, ENV.obstacle_segments(base.replace(pos=pos), params)))
+    cases = [  # prev, pos -> slots hit, wall
+        ([6.6, 5.0], [6.85, 5.0], [0], False),  # disk 0.15 from slot 0's face
+        ([2.4, 2.9], [2.5, 0.8], [1], False),  # inside slot 1
+        ([4.95, 5.0], [5.1, 5.0], [2], False),  # the step crosses the spike; the disk misses it at both ends
+        ([4.0, 5.0], [4.15, 5.0], [], False),  # nothing near
+        ([9.0, 9.0], [9.0, 9.0], [], False),  # on the inactive slot 3
+        ([9.6, 5.0], [9.85, 5.0], [], True),  # the disk leaves the map
+        ([7.5, 1.0], [7.5, 3.9], [0], False),  # touches slot 0's bottom face from below
+        ([1.5, 0.15], [2.5, 0.15], [1], True),  # slot 1 (0.15 m above) and the bottom wall at once
+    ]
+    for prev, pos, slots, wall in cases:
+        obst, w = contacts(jnp.array(prev), jnp.array(pos))
+        assert obst.shape == (M,) and w.shape == ()
+        assert np.flatnonzero(np.asarray(obst)).tolist() == slots and bool(w) == wall, (prev, pos)
+        assert bool(collides(jnp.array(prev), jnp.array(pos))) == (bool(slots) or wall)
+
+
+# ---------------------------------------------------------------- visibility
+
+
+def beam_owners_ref(env, state, params, angles):
+    """float64, per beam: the slot of the nearest hit within range (-1 for none; slots 0..M-1, M
+    for a wall) and the set of answers float32 could give (more than one when two slots lie within
+    1e-4 m along the beam, a hit is within 1e-4 of an edge's end, or the hit is at max_range)."""
+    segs, mask = jax.device_get(env.obstacle_segments(state, params))
+    segs, mask = np.asarray(segs, np.float64), np.asarray(mask)
+    owner = np.minimum(np.arange(len(segs)) // env.max_vertices, env.max_obstacles)
+    o, R = np.asarray(state.pos, np.float64), float(params.max_range)
+    a, e = segs[:, 0] - o, segs[:, 1] - segs[:, 0]
+    first, options = [], []
+    for ang in np.asarray(angles, np.float64):
+        d = np.array([np.cos(ang), np.sin(ang)])
+        den = d[0] * e[:, 1] - d[1] * e[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0]) / den
+            s = (a[:, 0] * d[1] - a[:, 1] * d[0]) / den
+        ok = mask & (np.abs(den) > 1e-12) & (t >= 0)
+        hit = ok & (s >= 0) & (s <= 1)
+        grazed = ok & (s > -1e-4) & (s < 1 + 1e-4)  # hit or nearly hit at an end
+        t_hit = np.where(hit, t, np.inf)
+        best = t_hit.min()
+        first.append(int(owner[np.argmin(t_hit)]) if best < R else -1)
+        opts = {first[-1]}
+        opts |= set(owner[grazed & (t <= min(best, R) + 1e-4)].tolist())  # anything at least as near
+        if abs(best - R) < 1e-3:
+            opts |= {-1, int(owner[np.argmin(t_hit)])}
+        options.append(opts)
+    return np.array(first), options
+
+
+def test_visible_slots_match_a_float64_reference_on_generated_maps():
+    env, params = jaxnav.make("static3-v0")
+    _, states = jax.jit(jax.vmap(env.reset_env, in_axes=(0, None)))(jax.random.split(jax.random.PRNGKey(4), 24), params)
+    got = np.asarray(jax.jit(jax.vmap(lambda s: census.visible_slots(env, s, params)))(states))
+    assert got.shape == (24, env.max_obstacles + 1)
+    seen_obstacles = unsure = 0
+    for i in range(24):
+        st = jax.tree.map(lambda x: x[i], states)
+        first, options = beam_owners_ref(env, st, params, np.asarray(env.beam_angles(st, params)))
+        sure = {f for f, o in zip(first, options) if len(o) == 1 and f >= 0}
+        maybe = set().union(*options) - {-1}
+        vis = set(np.flatnonzero(got[i]).tolist())
+        assert sure <= vis <= maybe, (i, sure, vis, maybe)
+        seen_obstacles += len(vis - {M})
+        unsure += len(maybe - sure)
+    assert seen_obstacles > 48 and unsure < 10  # several obstacles per map, and the reference is rarely unsure
+    assert not np.any(got[:, :M] & ~np.asarray(states.active))
+
+
+# ---------------------------------------------------------------- recorder = rollouts
+
+
+def test_record_episodes_replays_rollouts_episode_for_episode():
+    env, params = jaxnav.make("static3-v0", max_steps=60)
+    hp = agents.HParams(algorithm="tao_td3", max_episode_steps=60)
+    pol = evaluation.policy_fn(hp, agents.init(jax.random.PRNGKey(3), hp).params)
+    keys = evaluation.episode_keys(2, 16)
+    eps = jax.device_get(jax.jit(lambda k: evaluation.rollouts(env, params, pol, k, hp.history))(keys))
+    rec = jax.device_get(jax.jit(lambda k: census.record_episodes(env, params, pol, k, hp.history))(keys))
+    np.testing.assert_array_equal(rec.length, eps.length)
+    np.testing.assert_array_equal(rec.goal, eps.goal)
+    np.testing.assert_array_equal(rec.collision, eps.collision)
+    assert len(set(rec.length.tolist())) > 3 and rec.collision.any() and (~rec.collision & ~rec.goal).any()
+    T = 60
+    assert rec.pos.shape == (16, T + 1, 2) and rec.visible.shape == (16, T + 1, M + 1)
+    for e in range(16):
+        L = int(rec.length[e])
+        steps = np.linalg.norm(np.diff(rec.pos[e, :L + 1], axis=0), axis=1)
+        np.testing.assert_allclose(steps.sum(), eps.path_length[e], rtol=1e-4, atol=1e-4)
+        assert not rec.visible[e, L + 1:].any() and np.all(rec.pos[e, L + 1:] == 0)
+        assert rec.visible[e, :L + 1, M].any()  # walls are seen
+        # The final step's contacts explain the collision, and only a collision has contacts.
+        assert (rec.hit[e].any() or rec.hit_wall[e]) == rec.collision[e]
+    out = census.classify(rec)
+    assert sum(out["counts"].values()) == 16
+    assert out["counts"]["goal"] == int(rec.goal.sum())
+    assert sum(out["counts"][c] for c in census.COLLISION_CLASSES) == int(rec.collision.sum())
+
+
+# ---------------------------------------------------------------- scripted episodes on hand-built maps
+
+
+def play(policy, states, params, max_steps):
+    """Record one episode per hand-built state (stacked) with a scripted policy."""
+    st = jax.tree.map(lambda *x: jnp.stack(x), *states)
+
+    def run(st):
+        obs0 = jax.vmap(lambda s: ENV.get_obs(jax.random.PRNGKey(1), s, params))(st)
+        return jax.vmap(lambda o, s: census.record_from(ENV, params, policy, jax.random.PRNGKey(0), o, s, 20, max_steps))(obs0, st)
+
+    return jax.device_get(jax.jit(run)(st))
+
+
+def pattern(rec, e, slot=0):
+    return "".join(str(int(v)) for v in rec.visible[e, :rec.length[e], slot])
+
+
+def test_driving_straight_into_a_visible_box_an_unseen_needle_and_a_wall():
+    params = jaxnav.make("training", num_static=0, max_steps=80)[1]
+    ahead = lambda window, key: jnp.array([1.0, 0.0])  # 0.15 m per step along +x
+    # A needle pointing straight at the UAV lies between the two central beams (±0.5°, no beam at 0°).
+    needle = [[4.0, 5.0], [7.0, 4.999], [7.0, 5.001]]
+    rec = play(ahead, [empty_state(params, [1.05, 5.0], 0.0, [1.5, 8.5], [box(7.0, 8.0, 4.0, 6.0)]),
+                       empty_state(params, [1.05, 5.0], 0.0, [1.5, 8.5], [needle]),
+                       empty_state(params, [5.05, 5.0], 0.0, [1.5, 1.5])], params, 80)
+    np.testing.assert_array_equal(rec.length, [39, 19, 32])  # as in test_env: box at 39, wall at 32; tip at x = 3.9
+    assert rec.collision.all() and not rec.goal.any()
+    np.testing.assert_array_equal(rec.hit[:, 0], [True, True, False])
+    np.testing.assert_array_equal(rec.hit_wall, [False, False, True])
+    assert pattern(rec, 0) == "1" * 39 and pattern(rec, 1) == "0" * 19
+    out = census.classify(rec)
+    assert out["labels"].tolist() == ["continuous", "never", "wall"]
+    np.testing.assert_array_equal(out["slot"], [0, 0, -1])
+    assert out["counts"]["continuous"] == out["counts"]["never"] == out["counts"]["wall"] == 1
+
+
+def seeker(window, key):
+    """Turn left on the spot until the goal is within 0.15 rad of the heading, then fly at it."""
+    o = window[-1]
+    psi = jnp.arctan2(2.0 * o[2] - 1.0, 2.0 * o[1] - 1.0)
+    return jnp.where(jnp.abs(psi) > 0.15, jnp.array([-1.0, 1.0]), jnp.stack([1.0, jnp.clip(psi / 0.3, -1.0, 1.0)]))
+
+
+def test_turning_into_a_box_seen_late_and_one_seen_lost_and_seen_again():
+    params = jaxnav.make("training", num_static=0, max_steps=80)[1]
+    rec = play(seeker, [
+        # Facing away (yaw 2.75) from a box 0.75 m ahead of +x; turning left at 0.3 rad per step brings
+        # it into view at the 5th turn, faces the goal behind it at the 12th, and hits it 4 steps on.
+        empty_state(params, [1.05, 5.0], 2.75, [8.0, 5.0], [box(1.8, 2.8, 4.5, 5.5)]),
+        # A box to the front-right (-22°..-68°); the goal behind it. Turning left the long way round
+        # (300°) loses it after 4 turns and finds it again after 12 before flying into it.
+        empty_state(params, [5.0, 5.0], 0.0, [7.12, 2.88], [box(5.35, 5.85, 4.15, 4.65)]),
+    ], params, 80)
+    assert rec.collision.all() and rec.hit[:, 0].all() and not rec.hit_wall.any()
+    assert pattern(rec, 0) == "0" * 5 + "1" * 11  # collision at step 16
+    assert pattern(rec, 1) == "1" * 4 + "0" * 8 + "1" * 8  # collision at step 20
+    assert census.classify(rec)["labels"].tolist() == ["late", "wraparound"]
+
+
+def test_a_moving_obstacle_that_passes_out_of_view_and_rams_from_behind_is_lost():
+    params = jaxnav.make("training", num_static=0, max_steps=80, dynamic_noise=0.0, dynamic_speed=0.5)[1]
+    hover = lambda window, key: jnp.array([-1.0, 0.0])  # v = 0, ω = 0
+    # A 10 cm box flies left-down past the UAV's left (1 m clear), bounces off the wall x = 0 and
+    # comes back into the UAV from behind. A hovering UAV with nothing around times out.
+    ram = empty_state(params, [0.8, 5.0], 0.0, [8.0, 8.0], [square(1.6, 6.6, 0.05)])
+    ram = ram.replace(dynamic=ram.active, velocity=jnp.zeros((M, 2)).at[0].set(jnp.array([-0.4, -0.3])))
+    still = empty_state(params, [5.0, 5.0], 0.0, [8.0, 8.0])
+    rec = play(hover, [ram, still], params, 80)
+    np.testing.assert_array_equal(rec.length, [18, 80])
+    assert rec.collision[0] and rec.hit[0, 0] and not rec.collision[1] and not rec.goal.any()
+    assert pattern(rec, 0) == "1" * 8 + "0" * 10
+    out = census.classify(rec)
+    assert out["labels"].tolist() == ["lost", "not_looping"]
+    # Standing still revisits on every step from step 20 on: one run, so not looping under either rule.
+    assert out["returns"][1] == 1 and out["union_runs"][1] == 1
+
+
+def test_circling_until_timeout_is_looping_and_a_slow_straight_run_is_not():
+    params = jaxnav.make("training", num_static=0, max_steps=120)[1]
+    # Full speed and full turn: a circle of radius 0.5 m every 21 steps, back at the start 5 times.
+    circle = play(lambda w, k: jnp.array([1.0, 1.0]), [empty_state(params, [5.0, 5.0], 0.0, [9.0, 9.0])], params, 120)
+    # 7.5 mm per step: within 0.5 m of where it was 20 steps ago (a revisit), but one run per place.
+    slow = play(lambda w, k: jnp.array([-0.9, 0.0]), [empty_state(params, [2.0, 5.0], 0.0, [2.0, 8.0])], params, 120)
+    for rec in (circle, slow):
+        assert int(rec.length[0]) == 120 and not rec.collision[0] and not rec.goal[0]
+    c, s = census.classify(circle), census.classify(slow)
+    assert c["labels"].tolist() == ["looping"] and c["returns"][0] == 5
+    assert s["labels"].tolist() == ["not_looping"] and s["returns"][0] == 1
+    # The union of revisit steps of an orbit is one unbroken run from its second lap on.
+    assert c["union_runs"][0] == 1 and census.classify(circle, loop_rule="union")["labels"][0] == "not_looping"
+    assert census.classify(circle, count=6)["labels"][0] == "not_looping"
+    assert census.classify(slow, radius=0.1)["returns"][0] == 0  # 20 steps = 0.15 m > 0.1 m: no revisits
+
+
+# ---------------------------------------------------------------- the rules themselves (NumPy only)
+
+
+def test_visibility_classes_are_exhaustive_and_exclusive():
+    rules = {  # the docstring's definitions, as patterns over the window ("1" = visible)
+        "continuous": r"1+", "never": r"0+", "lost": r"[01]*1[01]*0",
+        "late": r"0+1+", "wraparound": r"[01]*10+[01]*1",
+    }
+    n = 0
+    for length in range(1, 11):
+        for bits in itertools.product("01", repeat=length):
+            s = "".join(bits)
+            matching = [c for c, rx in rules.items() if re.fullmatch(rx, s)]
+            assert len(matching) == 1, (s, matching)
+            assert census.visibility_class(np.array(bits) == "1") == matching[0], s
+            n += 1
+    assert n == 2046
+
+
+def test_loop_stats_on_drawn_trajectories():
+    t = np.arange(301)
+    circle = np.stack([5 + 0.5 * np.sin(0.3 * t), 5.5 - 0.5 * np.cos(0.3 * t)], 1)
+    assert census.loop_stats(circle)["returns"] == 14 and census.loop_stats(circle)["union_runs"] == 1
+    straight = np.stack([1 + 0.03 * t, np.full(301, 5.0)], 1)  # 20 steps = 0.6 m: never within 0.5 m
+    assert census.loop_stats(straight) == {"returns": 0, "union_runs": 0, "revisits": 0}
+    # Back and forth along a 2 m segment (a dead end), period 60: every point comes back many times.
+    shuttle = np.stack([5 + np.abs(((t / 30.0) % 2) - 1) * 2, np.full(301, 5.0)], 1)
+    assert census.loop_stats(shuttle)["returns"] >= 3
+    # Three legs that each cross an earlier one once: three union runs, but no place comes back twice.
+    zig = np.concatenate([np.stack([np.full(30, x), np.linspace(1, 9, 30) if k % 2 == 0 else np.linspace(9, 1, 30)], 1)
+                          for k, x in enumerate([1.0, 3.0, 5.0])])  # three vertical legs
+    zig = np.concatenate([np.stack([np.linspace(0.5, 6, 30), np.full(30, 5.0)], 1), zig])  # first a horizontal leg
+    stats = census.loop_stats(zig)
+    assert stats["union_runs"] == 3 and stats["returns"] == 1
+
+
+def test_classify_picks_the_first_slot_prefers_obstacles_to_walls_and_reads_only_the_window():
+    E, T = 4, 60
+    vis = np.zeros((E, T + 1, M + 1), bool)
+    hit = np.zeros((E, M), bool)
+    # 0: slots 2 and 5 in contact; slot 2 seen at 0..5 and 30..39, collision at 40: outside the
+    #    20-observation window it was never lost (late); with the whole episode in view, a wrap-around.
+    vis[0, 0:6, 2] = vis[0, 30:40, 2] = True
+    vis[0, :40, 5] = True
+    hit[0, [2, 5]] = True
+    # 1: slot 0 and the wall together: the obstacle's class (never seen: never).
+    hit[1, 0] = True
+    # 2: a collision at step 3 (a short window): seen at 0 and 2 only -> wraparound.
+    vis[2, [0, 2], 7] = True
+    hit[2, 7] = True
+    rec = Record(pos=np.zeros((E, T + 1, 2)), visible=vis, hit=hit, hit_wall=np.array([False, True, False, False]),
+                 goal=np.array([False, False, False, True]), collision=np.array([True, True, True, False]),
+                 length=np.array([40, 10, 3, 12]))
+    out = census.classify(rec)
+    assert out["labels"].tolist() == ["late", "never", "wraparound", "goal"]
+    np.testing.assert_array_equal(out["slot"], [2, 0, 7, -1])
+    assert census.classify(rec, history=40)["labels"][0] == "wraparound"
+    assert census.classify(rec, history=1)["labels"][0] == "continuous"
+    bad = rec._replace(hit=np.zeros((E, M), bool), hit_wall=np.zeros(E, bool))
+    with pytest.raises(ValueError, match="collided with nothing"):
+        census.classify(bad)
+    with pytest.raises(ValueError, match="loop_rule"):
+        census.classify(rec, loop_rule="spiral")
