@@ -128,13 +128,18 @@ def load_checkpoint(out_dir: str, like: training.TrainState) -> training.TrainSt
 
 
 def _drop_rows_after(path: str, episode: int) -> None:
-    """Forget CSV rows logged after the checkpoint (a stop between logging and saving)."""
+    """Forget CSV rows logged after the checkpoint (a stop between logging and saving), and a last
+    row cut short by a stop in the middle of writing it; no rows at all before any checkpoint."""
     if not os.path.exists(path):
         return
     with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    kept = [r for r in rows if int(r["episode"]) <= episode]
-    if len(kept) != len(rows):
+        text = f.read()
+    rows = list(csv.DictReader(text.splitlines()))
+    complete = lambda r: None not in r and all(v not in (None, "") for v in r.values())
+    kept = [r for r in rows if complete(r) and int(r["episode"]) <= episode]
+    if not kept:
+        os.remove(path)
+    elif len(kept) != len(rows) or not text.endswith("\n"):
         with open(path, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(rows[0]))
             writer.writeheader()
@@ -170,11 +175,15 @@ def _check_finite(log: dict, first_episode: int) -> None:
 
 
 def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner: Run | None = None) -> training.TrainState:
-    """Train (or resume) into `out_dir`; evaluate every `eval_every` episodes; export at the end."""
+    """Train (or resume) into `out_dir`; evaluate every `eval_every` episodes; export at the end.
+
+    `resume=True` continues from the checkpoint, or starts at episode 0 when there is none yet (a
+    run stopped before its first checkpoint); either way it refuses a folder trained with other
+    settings."""
+    requested_resume = resume
     cfg_path = os.path.join(out_dir, "config.json")
-    if resume:
-        if not os.path.exists(cfg_path):
-            raise FileNotFoundError(f"--resume: {out_dir} has no config.json (not a run folder)")
+    has_ckpt = any(os.path.isdir(os.path.join(out_dir, c)) for c in ("checkpoint", "checkpoint.old"))
+    if resume and os.path.exists(cfg_path):
         with open(cfg_path) as f:
             saved = RunConfig.from_json(json.load(f)).to_json()
         saved_cmp = {k: v for k, v in saved.items() if k != "episodes"}
@@ -182,14 +191,19 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         if saved_cmp != mine:
             diff = sorted(k for k in set(saved_cmp) | set(mine) if saved_cmp.get(k) != mine.get(k))
             raise ValueError(f"--resume: {out_dir} was trained with other settings (differ: {', '.join(diff)})")
-    elif os.path.exists(os.path.join(out_dir, "checkpoint")):
+    elif resume and has_ckpt:
+        raise FileNotFoundError(f"--resume: {out_dir} has a checkpoint but no config.json (not a run folder)")
+    elif not resume and has_ckpt:
         raise FileExistsError(f"{out_dir} already holds a run; use --resume or another --out")
     runner = Run(config) if runner is None else runner
     ts = runner.initial_state()
+    # A requeued job repeats its command: `--resume` before the first checkpoint starts afresh, so
+    # the same command is safe to run at any moment of the run's life.
+    resume = resume and has_ckpt
     if resume:
         ts = runner.shard(load_checkpoint(out_dir, ts))
-        for name in ("metrics.csv", "train_log.csv"):
-            _drop_rows_after(os.path.join(out_dir, name), int(ts.episode[0]))
+    for name in ("metrics.csv", "train_log.csv"):
+        _drop_rows_after(os.path.join(out_dir, name), int(ts.episode[0]))
     os.makedirs(out_dir, exist_ok=True)
     with open(cfg_path, "w") as f:
         json.dump(config.to_json(), f, indent=2)
@@ -199,7 +213,8 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} "
         f"(world {config.world}) -> {out_dir}"
         + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
-        + (f" (resuming at episode {done})" if resume else ""))
+        + (f" (resuming at episode {done})" if resume else "")
+        + (" (--resume: no checkpoint yet, starting at episode 0)" if requested_resume and not resume else ""))
     t_start, done_start = time.time(), done
     while done < config.episodes:
         n = min(config.eval_every - done % config.eval_every, config.episodes - done)

@@ -1,4 +1,5 @@
 """Training loop: vmapped seeds equal single seeds, interrupted runs resume exactly, sane short runs."""
+import json
 import os
 
 import jax
@@ -63,6 +64,29 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     jax.tree.map(np.testing.assert_array_equal, params["actor"], full.agent.params["actor"])
 
 
+def test_resume_before_the_first_checkpoint_starts_afresh_and_still_checks_settings(tmp_path):
+    """A requeued job repeats its command, --resume included, whenever it was stopped."""
+    config = RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY)
+    runner = Run(config)
+    quiet = lambda *a, **k: None
+    full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
+    lines = []
+    # Stopped after config.json and a logged row but before the first checkpoint (the row was cut short).
+    (tmp_path / "early").mkdir()
+    (tmp_path / "early" / "config.json").write_text(json.dumps(config.to_json()))
+    (tmp_path / "early" / "metrics.csv").write_text("episode,seed,goal_rate\n2,0,0.")
+    again = run(config, str(tmp_path / "early"), resume=True, log=lambda m, **k: lines.append(m), runner=runner)
+    assert "no checkpoint yet, starting at episode 0" in lines[0]
+    jax.tree.map(np.testing.assert_array_equal, full.agent.params, again.agent.params)
+    assert (tmp_path / "early" / "metrics.csv").read_text() == (tmp_path / "full" / "metrics.csv").read_text()
+    # Nothing there at all: the same command starts the run.
+    run(config, str(tmp_path / "empty"), resume=True, log=quiet, runner=runner)
+    assert (tmp_path / "empty" / "policy" / "policy.json").exists()
+    other = RunConfig(**{**config.to_json(), "seed": 1})
+    with pytest.raises(ValueError, match="differ: seed"):
+        run(other, str(tmp_path / "early"), resume=True, log=quiet)
+
+
 def test_runs_name_their_world_and_old_run_folders_are_v0():
     assert RunConfig().env == "training-v1" and RunConfig().world == "v1"
     assert RunConfig(env="static3-v0").world == "v0"
@@ -79,8 +103,9 @@ def test_bad_run_settings_fail_clearly(tmp_path):
         RunConfig(env="moon").validate()
     with pytest.raises(ValueError, match="batch_size"):
         RunConfig(hp={"batch_size": 100, "replay_capacity": 50}).validate()
-    with pytest.raises(FileNotFoundError, match="resume"):
-        run(RunConfig(), str(tmp_path / "nothing"), resume=True)
+    (tmp_path / "orphan" / "checkpoint").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="no config.json"):
+        run(RunConfig(), str(tmp_path / "orphan"), resume=True)
 
 
 def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
