@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Every file under results/ from scratch, in order: bash scripts/reproduce.sh [RUNS_DIR]
+# Every file of the world-v0 reproduction under results/ from scratch, in order:
+#   bash scripts/reproduce.sh [RUNS_DIR]
 #
 # RUNS_DIR (default results/runs) receives the three training runs with their checkpoints
 # (about 120 MB each); only config.json, metrics.csv, train_log.csv and stdout.log (train.py's
@@ -16,10 +17,10 @@ for algo in tao_td3 td3 sac; do
   if [ -f "$out/policy/policy.json" ]; then
     echo "$algo: done"
   elif [ -d "$out/checkpoint" ] || [ -d "$out/checkpoint.old" ]; then
-    python train.py --algo "$algo" --seeds 10 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
+    python train.py --algo "$algo" --seeds 10 --env training-v0 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
   else
     mkdir -p "$out"
-    python train.py --algo "$algo" --seeds 10 --out "$out" 2>&1 | tee -a "$out/stdout.log"
+    python train.py --algo "$algo" --seeds 10 --env training-v0 --out "$out" 2>&1 | tee -a "$out/stdout.log"
   fi
   if [ "$RUNS" != results/runs ]; then  # keep the logs beside the report
     mkdir -p "results/runs/$algo"
@@ -32,6 +33,7 @@ for algo in tao_td3 td3 sac; do
 done
 
 python scripts/render_scenarios.py
+python scripts/world_stats.py --maps 300 --reach-maps 200 --out results/worlds.md
 python scripts/plot_learning_curves.py results/runs/tao_td3 results/runs/td3 results/runs/sac --smooth 5 \
   --out results/figures/learning_curves.png
 python eval.py --episodes 3000 --env all --policies results/policies --out results/eval --latency
