@@ -60,6 +60,12 @@ def record(env, env_params, hp, policy_params, keys, batch: int) -> census.Recor
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
 
 
+def path_length(rec: census.Record) -> np.ndarray:
+    """(E,) metres flown per episode (a timeout that barely moved stalled rather than looped)."""
+    steps = np.linalg.norm(np.diff(rec.pos, axis=1), axis=-1)  # (E, T)
+    return np.where(np.arange(steps.shape[1]) < rec.length[:, None], steps, 0.0).sum(1)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", default=os.path.join("results", "policies"),
@@ -124,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
             out = census.classify(rec, args.history, args.radius, args.gap, args.count, args.loop_rule)
             report["results"].setdefault(name, {})[algo] = {
                 "counts": out["counts"], "labels": out["labels"].tolist(), "slot": out["slot"].tolist(),
-                "length": rec.length.tolist(), "returns": out["returns"].tolist(), "seconds": time.time() - t0}
+                "length": rec.length.tolist(), "returns": out["returns"].tolist(),
+                "path_length": np.round(path_length(rec), 3).tolist(), "seconds": time.time() - t0}
             rows.append((name, algo, out["counts"]))
             print(f"{name} {algo}: {time.time() - t0:.1f} s", file=sys.stderr, flush=True)
 

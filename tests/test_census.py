@@ -292,3 +292,33 @@ def test_classify_picks_the_first_slot_prefers_obstacles_to_walls_and_reads_only
         census.classify(bad)
     with pytest.raises(ValueError, match="loop_rule"):
         census.classify(rec, loop_rule="spiral")
+
+
+def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
+    import importlib.util
+    import json
+    import os
+
+    spec = importlib.util.spec_from_file_location("census_cli", os.path.join(os.path.dirname(__file__), "..", "scripts", "census.py"))
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    hp = agents.HParams(algorithm="td3")
+    stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    evaluation.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
+    out = tmp_path / "census.json"
+    pol = str(tmp_path / "pol")
+    assert cli.main(["--policies", pol, "--env", "static1", "--episodes", "5", "--batch", "2", "--policy-seed", "1",
+                     "--out", str(out)]) == 0
+    report = json.loads(out.read_text())
+    res = report["results"]["static1-v0"]["td3"]  # a policy without a world is v0's
+    assert sum(res["counts"].values()) == 5 and len(res["labels"]) == len(res["path_length"]) == 5
+    assert "| static1-v0 | td3 |" in capsys.readouterr().out
+    # The same episodes as evaluate on that seed.
+    env, params = jaxnav.make("static1-v0")
+    per = evaluation.evaluate(env, params, hp, jax.tree.map(lambda x: x[1:], stacked), evaluation.episode_keys(0, 5))
+    assert res["length"] == per["length"][0].tolist()
+    assert [lab == "goal" for lab in res["labels"]] == per["goal"][0].tolist()
+    assert cli.main(["--policies", str(tmp_path / "missing")]) == 2
+    assert cli.main(["--policies", pol, "--env", "mars"]) == 2
+    assert cli.main(["--policies", pol, "--policy-seed", "2"]) == 2
+    assert cli.main(["--policies", pol, "--episodes", "0"]) == 2
