@@ -65,7 +65,7 @@ def record_from(env: NavEnv, params: EnvParams, policy, key, obs0, state: EnvSta
                 max_steps: int) -> Record:
     """One episode from (obs0, state), played as `training.run_episode` plays it (same per-step key
     split, same TAO window), recorded. `max_steps` (static) sizes the buffers and must be at least
-    `params.max_steps`, which ends the episode."""
+    `params.max_steps_in_episode`, which ends the episode."""
     T, M = max_steps, env.max_obstacles
     rec = Record(
         pos=jnp.zeros((T + 1, 2)).at[0].set(state.pos),
@@ -93,8 +93,8 @@ def record_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
                     max_steps: int | None = None) -> Record:
     """The episodes of `evaluation.rollouts(env, params, policy, keys, history)`, recorded -> Record
     with a leading (E,) axis. Jittable and vmappable. `max_steps` (static) defaults to
-    `int(params.max_steps)`; pass it when `params` is traced (one program for every scenario)."""
-    T = int(params.max_steps) if max_steps is None else max_steps
+    `int(params.max_steps_in_episode)`; pass it when `params` is traced (one program for every scenario)."""
+    T = int(params.max_steps_in_episode) if max_steps is None else max_steps
 
     def one(key):
         k_reset, k_steps = jax.random.split(key)

@@ -52,7 +52,7 @@ class EnvParams:
     dt: float = 0.3  # ΔT, s
     max_speed: float = 0.5  # v̄, m/s
     max_yaw_rate: float = 1.0  # ω̄, rad/s
-    max_steps: int = 300  # episode limit (truncation)
+    max_steps_in_episode: int = 300  # episode limit (truncation); gymnax's name
     uav_radius: float = 0.2  # (ours) collision radius, m
     goal_radius: float = 0.5  # (ours) goal reached within, m
     spawn_margin: float = 1.0  # (ours) start and goal uniform in [margin, L - margin]^2
@@ -255,7 +255,7 @@ class NavEnv:
         )
         reward = jnp.where(goal, params.terminal_reward, jnp.where(collision, -params.terminal_reward, shaping))
         terminated = goal | collision
-        truncated = ~terminated & (new.time >= params.max_steps)
+        truncated = ~terminated & (new.time >= params.max_steps_in_episode)
         done = terminated | truncated
         info = {
             "terminated": terminated,
@@ -395,7 +395,7 @@ class NavEnv:
 
         for name in ["map_size", "dt", "max_speed", "max_yaw_rate", "uav_radius", "goal_radius", "max_range"]:
             positive(name)
-        need(isinstance(p.max_steps, int) and p.max_steps >= 1, f"max_steps must be an integer >= 1, got {p.max_steps}")
+        need(isinstance(p.max_steps_in_episode, int) and p.max_steps_in_episode >= 1, f"max_steps_in_episode must be an integer >= 1, got {p.max_steps_in_episode}")
         for name in ["num_static", "num_dynamic"]:
             value = getattr(p, name)
             need(isinstance(value, int) and value >= 0, f"{name} must be an integer >= 0, got {value}")

@@ -39,7 +39,7 @@ def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: i
     def one(key):
         k_reset, k_steps = jax.random.split(key)
         obs0, state = env.reset_env(k_reset, params)
-        return run_episode(env, params, policy, k_steps, obs0, state, history, int(params.max_steps))
+        return run_episode(env, params, policy, k_steps, obs0, state, history, int(params.max_steps_in_episode))
 
     return jax.vmap(one)(keys)
 
@@ -169,7 +169,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
 
     Same episodes, key for key, as `rollouts` (tested), but a batch of episodes no longer waits
     for its slowest one: the loop runs about sum(lengths) / slots steps (plus one tail) instead
-    of max_steps per batch, and keeps no per-step buffers. Every episode's start (map sampling)
+    of max_steps_in_episode per batch, and keeps no per-step buffers. Every episode's start (map sampling)
     is computed once up front, `slots` at a time; a slot that frees up gathers the next one.
     """
     E = keys.shape[0]

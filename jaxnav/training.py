@@ -50,7 +50,7 @@ class Episode(NamedTuple):
 def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, history: int, max_steps: int) -> Episode:
     """Run one episode from (obs0, state) until it ends, acting on the TAO window.
 
-    policy(window (history, obs_dim), key) -> action (2,). `max_steps` (static, = params.max_steps)
+    policy(window (history, obs_dim), key) -> action (2,). `max_steps` (static, = params.max_steps_in_episode)
     sizes the padded buffers. A `while_loop`, so an episode that ends after 40 steps costs 40
     (under vmap: until the last episode of the batch ends).
     """
@@ -123,9 +123,9 @@ def make_train(
 ) -> Trainer:
     """Pure per-seed functions for training `hp` on `env_params` (vmap them over seeds)."""
     eval_params = env_params if eval_params is None else eval_params
-    T = int(env_params.max_steps)
+    T = int(env_params.max_steps_in_episode)
     if T != hp.max_episode_steps:
-        raise ValueError(f"env max_steps ({T}) must equal hp.max_episode_steps ({hp.max_episode_steps})")
+        raise ValueError(f"env max_steps_in_episode ({T}) must equal hp.max_episode_steps ({hp.max_episode_steps})")
     H = hp.history
 
     def rollout(agent_params, key, params: EnvParams, explore: bool) -> Episode:

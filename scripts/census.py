@@ -55,7 +55,7 @@ def record(env, env_params, hp, policy_params, keys, batch: int) -> census.Recor
         n = chunk.shape[0]
         if n < B:
             chunk = np.concatenate([chunk, np.repeat(chunk[-1:], B - n, axis=0)])
-        rec = _record(policy_params, env_params, jax.device_put(chunk, sharding), env, hp, int(env_params.max_steps))
+        rec = _record(policy_params, env_params, jax.device_put(chunk, sharding), env, hp, int(env_params.max_steps_in_episode))
         parts.append(jax.tree.map(lambda x: np.asarray(x)[:n], jax.device_get(rec)))
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
 

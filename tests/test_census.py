@@ -108,7 +108,7 @@ def test_visible_slots_match_a_float64_reference_on_generated_maps():
 
 
 def test_record_episodes_replays_rollouts_episode_for_episode():
-    env, params = jaxnav.make("static3-v0", max_steps=60)
+    env, params = jaxnav.make("static3-v0", max_steps_in_episode=60)
     hp = agents.HParams(algorithm="tao_td3", max_episode_steps=60)
     pol = evaluation.policy_fn(hp, agents.init(jax.random.PRNGKey(3), hp).params)
     keys = evaluation.episode_keys(2, 16)
@@ -153,7 +153,7 @@ def pattern(rec, e, slot=0):
 
 
 def test_driving_straight_into_a_visible_box_an_unseen_needle_and_a_wall():
-    params = jaxnav.make("training", num_static=0, max_steps=80)[1]
+    params = jaxnav.make("training", num_static=0, max_steps_in_episode=80)[1]
     ahead = lambda window, key: jnp.array([1.0, 0.0])  # 0.15 m per step along +x
     # A needle pointing straight at the UAV lies between the two central beams (±0.5°, no beam at 0°).
     needle = [[4.0, 5.0], [7.0, 4.999], [7.0, 5.001]]
@@ -179,7 +179,7 @@ def seeker(window, key):
 
 
 def test_turning_into_a_box_seen_late_and_one_seen_lost_and_seen_again():
-    params = jaxnav.make("training", num_static=0, max_steps=80)[1]
+    params = jaxnav.make("training", num_static=0, max_steps_in_episode=80)[1]
     rec = play(seeker, [
         # Facing away (yaw 2.75) from a box 0.75 m ahead of +x; turning left at 0.3 rad per step brings
         # it into view at the 5th turn, faces the goal behind it at the 12th, and hits it 4 steps on.
@@ -195,7 +195,7 @@ def test_turning_into_a_box_seen_late_and_one_seen_lost_and_seen_again():
 
 
 def test_a_moving_obstacle_that_passes_out_of_view_and_rams_from_behind_is_lost():
-    params = jaxnav.make("training", num_static=0, max_steps=80, dynamic_noise=0.0, dynamic_speed=0.5)[1]
+    params = jaxnav.make("training", num_static=0, max_steps_in_episode=80, dynamic_noise=0.0, dynamic_speed=0.5)[1]
     hover = lambda window, key: jnp.array([-1.0, 0.0])  # v = 0, ω = 0
     # A 10 cm box flies left-down past the UAV's left (1 m clear), bounces off the wall x = 0 and
     # comes back into the UAV from behind. A hovering UAV with nothing around times out.
@@ -213,7 +213,7 @@ def test_a_moving_obstacle_that_passes_out_of_view_and_rams_from_behind_is_lost(
 
 
 def test_circling_until_timeout_is_looping_and_a_slow_straight_run_is_not():
-    params = jaxnav.make("training", num_static=0, max_steps=120)[1]
+    params = jaxnav.make("training", num_static=0, max_steps_in_episode=120)[1]
     # Full speed and full turn: a circle of radius 0.5 m every 21 steps, back at the start 5 times.
     circle = play(lambda w, k: jnp.array([1.0, 1.0]), [empty_state(params, [5.0, 5.0], 0.0, [9.0, 9.0])], params, 120)
     # 7.5 mm per step: within 0.5 m of where it was 20 steps ago (a revisit), but one run per place.

@@ -252,7 +252,7 @@ def test_stacked_scenario_params_equal_each_scenario_alone():
 
 @pytest.mark.parametrize("overrides, needle", [
     ({"density": 1.5}, "density"), ({"density": 0.0}, "density"), ({"num_static": -1}, "num_static"),
-    ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"), ({"max_steps": 0}, "max_steps"),
+    ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"), ({"max_steps_in_episode": 0}, "max_steps_in_episode"),
     ({"sensor_noise": -0.1}, "sensor_noise"), ({"max_vertices": 17}, "max_vertices"), ({"max_range": 0.0}, "max_range"),
     ({"radius_min": 0.0}, "radius_min"), ({"radius_max": 0.5}, "radius_max"), ({"area_scale": -1.0}, "area_scale"),
 ])

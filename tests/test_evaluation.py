@@ -17,7 +17,7 @@ ahead = lambda window, key: jnp.array([1.0, 0.0])  # v = 0.5 m/s straight on
 
 
 def test_identical_keys_give_identical_episodes_across_algorithms():
-    env, params = jaxnav.make("static2", max_steps=40)
+    env, params = jaxnav.make("static2", max_steps_in_episode=40)
     keys = evaluation.episode_keys(3, 6)
     starts = []
     for algo in ("tao_td3", "td3"):
@@ -58,7 +58,7 @@ def test_scripted_policies_give_the_metrics_they_must():
 
 
 def test_metrics_equal_a_plain_python_loop_over_the_same_episodes():
-    env, params = jaxnav.make("dynamic", max_steps=50)
+    env, params = jaxnav.make("dynamic", max_steps_in_episode=50)
     hp = agents.HParams(algorithm="tao_td3", history=5, max_episode_steps=50)
     stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(
         jax.random.split(jax.random.PRNGKey(2), 2))
@@ -99,7 +99,7 @@ def steer(window, key):  # reads the window, no matmul: bit-for-bit the same at 
 
 @pytest.mark.parametrize("algo", ["steer", "td3", "tao_td3"])
 def test_streamed_slots_replay_the_batched_rollouts_episode_for_episode(algo):
-    env, params = jaxnav.make("dynamic", max_steps=60)
+    env, params = jaxnav.make("dynamic", max_steps_in_episode=60)
     if algo == "steer":
         hp, pol, tol = agents.HParams(algorithm="td3", history=4, max_episode_steps=60), steer, 1e-5
     else:
@@ -168,7 +168,7 @@ def test_bare_scenario_names_mean_the_policys_own_world():
 
 
 def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_present():
-    env, params = jaxnav.make("static3", max_steps=60)
+    env, params = jaxnav.make("static3", max_steps_in_episode=60)
     hp = agents.HParams(algorithm="tao_td3", history=4, max_episode_steps=60)
     one = evaluation.policy_params(agents.init(jax.random.PRNGKey(5), hp).params, hp)
     keys = evaluation.episode_keys(3, 24)

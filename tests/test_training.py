@@ -16,7 +16,7 @@ TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4,
 
 
 def tiny_trainer(algo):
-    env, params = jaxnav.make("training", max_steps=60)
+    env, params = jaxnav.make("training", max_steps_in_episode=60)
     hp = agents.HParams(algorithm=algo, max_episode_steps=60, **TINY)
     return training.make_train(hp, env, params, eval_episodes=4)
 
