@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxnav import geometry, worlds
-from jaxnav.spaces import Box
+from jaxnav.spaces import Box, Dict
 
 
 @struct.dataclass
@@ -38,6 +38,7 @@ class EnvState:
     dynamic: jax.Array  # (M,) bool, obstacle moves by a random walk
     velocity: jax.Array  # (M, 2) obstacle velocity, m/s (zero for static ones)
     time: jax.Array  # () int32, steps taken in this episode
+    prev_pos: jax.Array  # (2,) position before the last step (= pos at reset): the swept collision test's segment
 
 
 @struct.dataclass
@@ -167,6 +168,53 @@ class NavEnv:
         """[d/L, (cos ψ + 1)/2, (sin ψ + 1)/2, l¹/s̄, ..., l^B/s̄], all in [0, 1]."""
         return Box(0.0, 1.0, (self.obs_dim,))
 
+    def state_space(self, params: EnvParams | None = None) -> Dict:
+        """Where each `EnvState` field lives (gymnax's optional `state_space`): a `Dict` of boxes
+        keyed by field. The UAV can end a step up to dt·v̄ past a wall (that step collides)."""
+        p = self.default_params if params is None else params
+        M, V, L = self.max_obstacles, self.max_vertices, p.map_size
+        reach = p.dt * p.max_speed - p.uav_radius  # how far past the map edge a colliding step can end
+        lo, hi = jnp.minimum(0.0, -reach), jnp.maximum(L, L + reach)
+        return Dict({
+            "pos": Box(lo, hi, (2,)),
+            "yaw": Box(-jnp.pi, jnp.pi, ()),
+            "goal": Box(p.spawn_margin, L - p.spawn_margin, (2,)),
+            "centres": Box(0.0, L, (M, 2)),
+            "shapes": Box(-L, L, (M, V, 2)),
+            "num_vertices": Box(3, V, (M,), jnp.int32),
+            "active": Box(0, 1, (M,), jnp.bool_),
+            "dynamic": Box(0, 1, (M,), jnp.bool_),
+            "velocity": Box(-p.dynamic_speed, p.dynamic_speed, (M, 2)),
+            "time": Box(0, p.max_steps_in_episode, (), jnp.int32),
+            "prev_pos": Box(lo, hi, (2,)),
+        })
+
+    def is_terminated(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """Whether `state` ends its episode by itself: goal reached or collision (the step's tests,
+        the swept one on `state.prev_pos -> state.pos` included) -> () bool. Equals the `info
+        ["terminated"]` of the step that produced `state`; False for a reset state."""
+        params = self.default_params if params is None else params
+        edges = self.obstacle_segments(state, params)
+        collision = self._collides(state.prev_pos, state, params, edges)
+        goal = ~collision & (jnp.linalg.norm(state.pos - state.goal) <= params.goal_radius)
+        return goal | collision
+
+    def is_truncated(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """The time limit reached without termination -> () bool (`info["truncated"]`)."""
+        params = self.default_params if params is None else params
+        return ~self.is_terminated(state, params) & (state.time >= params.max_steps_in_episode)
+
+    def is_terminal(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """gymnax's `is_terminal`: the episode is over (terminated or truncated), i.e. the `done`
+        of the step that produced `state` -> () bool."""
+        params = self.default_params if params is None else params
+        return self.is_terminated(state, params) | (state.time >= params.max_steps_in_episode)
+
+    def discount(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """0 after a terminal transition (goal, collision), else 1, also at truncation
+        (`info["discount"]`) -> () float32."""
+        return 1.0 - self.is_terminated(state, params).astype(jnp.float32)
+
     def reset(self, key: jax.Array, params: EnvParams | None = None) -> tuple[jax.Array, EnvState]:
         """key -> obs (obs_dim,), state."""
         params = self.default_params if params is None else params
@@ -241,7 +289,8 @@ class NavEnv:
 
         key_walk, key_noise = jax.random.split(key)
         centres, velocity = self._move_obstacles(key_walk, state, params)
-        new = state.replace(pos=pos, yaw=yaw, centres=centres, velocity=velocity, time=state.time + 1)
+        new = state.replace(pos=pos, yaw=yaw, centres=centres, velocity=velocity, time=state.time + 1,
+                            prev_pos=state.pos)
 
         # One set of edges serves the swept collision test and the sensor (walls are the last 4).
         edges = self.obstacle_segments(new, params)
@@ -362,7 +411,7 @@ class NavEnv:
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
         obstacles = self._world.obstacles(k_obs, start, goal, params, self.max_obstacles,
                                           self.max_vertices, self.placement_tries)
-        state = EnvState(pos=start, yaw=yaw, goal=goal, time=jnp.int32(0), **obstacles)
+        state = EnvState(pos=start, yaw=yaw, goal=goal, time=jnp.int32(0), prev_pos=start, **obstacles)
         return self._observe(k_noise, state, params)[0], state
 
     def _sample_start_goal(self, key, params: EnvParams):

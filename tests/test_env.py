@@ -121,7 +121,7 @@ def empty_state(params, pos, yaw, goal, obstacles=()):
     return EnvState(pos=jnp.array(pos, jnp.float32), yaw=jnp.float32(yaw), goal=jnp.array(goal, jnp.float32),
                     centres=jnp.asarray(centres), shapes=jnp.asarray(shapes), num_vertices=jnp.asarray(nv),
                     active=jnp.asarray(active), dynamic=jnp.zeros(M, bool), velocity=jnp.zeros((M, 2)),
-                    time=jnp.int32(0))
+                    time=jnp.int32(0), prev_pos=jnp.array(pos, jnp.float32))
 
 
 def drive(state, params, action, steps):
@@ -305,3 +305,41 @@ def test_step_batch_equals_vmapped_step(maps):
     jax.tree.map(lambda w, g: np.testing.assert_allclose(g, w, atol=2e-5), want, got)
     np.testing.assert_array_equal(got[1].num_vertices, want[1].num_vertices)
     np.testing.assert_array_equal(got[1].time, want[1].time)
+
+
+def test_is_terminal_discount_and_state_space_agree_with_the_step():
+    """gymnax's optional methods are functions of the state alone: they equal what the step that
+    produced the state reported (goal, collision incl. the swept test, time limit)."""
+    env, params = jaxnav.make("dynamic-v1", max_steps_in_episode=25)
+    obs, st = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(20), 16), params)
+    space = env.state_space(params)
+
+    def body(s, k):
+        ka, ks = jax.random.split(k)
+        a = jax.random.uniform(ka, (16, 2), minval=-1.0, maxval=1.0)
+        _, new, _, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(jax.random.split(ks, 16), s, a, params)
+        return new, (new, done, info["terminated"], info["truncated"], info["discount"])
+
+    @jax.jit
+    def methods(states):  # (N, ...) -> per state
+        one = lambda s: (env.is_terminal(s, params), env.is_terminated(s, params), env.is_truncated(s, params),
+                         env.discount(s, params), space.contains(s))
+        return jax.vmap(one)(states)
+
+    _, (states, done, term, trunc, disc) = jax.device_get(
+        jax.jit(lambda s: jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(21), 30)))(st))
+    both = jax.tree.map(lambda a, b: np.concatenate([a, b.reshape((-1,) + b.shape[2:])]), st, states)  # reset + stepped
+    terminal, terminated, truncated, discount, inside = (np.asarray(x) for x in methods(both))
+    n = 16
+    assert not terminal[:n].any() and np.all(discount[:n] == 1.0) and inside[:n].all()  # reset states
+    assert term.any() and trunc.any()  # both kinds of ending occur (states go on past them: step_env)
+    np.testing.assert_array_equal(terminal[n:], done.reshape(-1))
+    np.testing.assert_array_equal(terminated[n:], term.reshape(-1))
+    np.testing.assert_array_equal(truncated[n:], trunc.reshape(-1))
+    np.testing.assert_array_equal(discount[n:], disc.reshape(-1))
+    ended = np.cumsum(done, 0)
+    assert inside[n:][((ended == 0) | ((ended == 1) & done)).reshape(-1)].all()  # every state up to its episode's end
+    sample = space.sample(jax.random.PRNGKey(0))
+    assert set(sample) == set(EnvState.__dataclass_fields__)
+    for name, value in sample.items():
+        assert value.shape == getattr(st, name).shape[1:] and value.dtype == getattr(st, name).dtype, name
