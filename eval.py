@@ -2,6 +2,9 @@
 
 Every algorithm and seed meets the same episodes (keys from --seed alone). Writes
 OUT/eval.json and OUT/eval.csv (per seed and across seeds) and prints a table like the paper's.
+`--levels FILE ...` evaluates on the maps of level files (scripts/save_levels.py, results/levels/)
+instead, each file's scenario, with the per-step noise of --seed: a file saved with the same seed
+gives the numbers of the seeded run.
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ import time
 import jax
 
 import jaxnav
-from jaxnav import agents, evaluation, scenarios, training
+from jaxnav import agents, evaluation, levels, scenarios, training
 
 training.use_every_core()  # before any jax computation
 
@@ -51,13 +54,24 @@ def _nan_to_none(x):
     return None if isinstance(x, float) and x != x else x
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults in the help, except None (an option whose default the help text describes)."""
+
+    def _get_help_string(self, action):
+        return action.help if action.default is None else super()._get_help_string(action)
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--episodes", type=int, default=3000, help="episodes per scenario (paper: 3,000)")
-    p.add_argument("--env", nargs="+", default=["all"],
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
+    p.add_argument("--episodes", type=int, default=None,
+                   help="episodes per scenario (default: 3000, the paper's); with --levels: the first N levels of each file (default: all)")
+    p.add_argument("--env", nargs="+", default=None,
                    help=f"scenarios ({', '.join(jaxnav.SCENARIOS)}); a bare name means the world version each policy "
                         f"was trained on, a versioned one (training-v0) that version; all: the five of the policy's "
-                        f"version, all-v0 / all-v1: the five of that version")
+                        f"version, all-v0 / all-v1: the five of that version (default: all)")
+    p.add_argument("--levels", nargs="+", default=None, metavar="FILE",
+                   help="level files (scripts/save_levels.py): evaluate on their maps, each file's scenario, "
+                        "instead of --env; step noise still from --seed")
     p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS), help="algorithms to evaluate")
     p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder, or folder of them per algorithm")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
@@ -65,9 +79,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--latency", action="store_true", help="also time one action, batch 1 and batch 1024")
     args = p.parse_args(argv)
 
+    level_sets = {}  # scenario -> (path, levels)
     try:
-        if args.episodes < 1:
+        if args.episodes is not None and args.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        if args.levels and args.env:
+            raise ValueError("--levels fixes the scenarios (each file's own); leave out --env")
+        for path in args.levels or []:
+            lv, meta = levels.load(path)
+            levels.check_meta(meta, jaxnav.make(meta["scenario"])[0], path=path)  # fits the scenario's env
+            n = levels.num_levels(lv)
+            if args.episodes is not None and args.episodes > n:
+                raise ValueError(f"--episodes {args.episodes}, but {path} holds {n} levels")
+            if meta["scenario"] in level_sets:
+                raise ValueError(f"two level files of {meta['scenario']}: {level_sets[meta['scenario']][0]} and {path}")
+            level_sets[meta["scenario"]] = (path, levels.take(lv, slice(0, args.episodes or n)))
+        args.env = list(level_sets) if args.levels else (args.env or ["all"])
+        counts = {name: levels.num_levels(lv) for name, (_, lv) in level_sets.items()}
+        if args.episodes is None:
+            args.episodes = 3000 if not counts else next(iter(counts.values())) if len(set(counts.values())) == 1 else counts
         for name in args.env:
             base, version = scenarios.split_name(name)
             if base != "all":
@@ -93,19 +123,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    keys = evaluation.episode_keys(args.seed, args.episodes)
     report = {"episodes": args.episodes, "seed": args.seed, "policies": found, "results": {}}
+    if level_sets:
+        report["levels"] = {name: path for name, (path, _) in level_sets.items()}
     rows = []
     for algo, (_, _, meta) in loaded.items():
         print(f"{algo}: trained on world {evaluation.policy_world(meta)}; evaluated on {', '.join(targets[algo])}")
     print(f"{'env':>12} {'algo':>8} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
     for name in dict.fromkeys(n for names in targets.values() for n in names):
         env, env_params = jaxnav.make(name)
+        lv = level_sets[name][1] if name in level_sets else None
+        keys = evaluation.episode_keys(args.seed, args.episodes if lv is None else levels.num_levels(lv))
         for algo, (hp, params, meta) in loaded.items():
             if name not in targets[algo]:
                 continue
             t0 = time.time()
-            per_episode = evaluation.evaluate(env, env_params, hp, params, keys)
+            per_episode = evaluation.evaluate(env, env_params, hp, params, keys, levels=lv)
             per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
             summary = {m: evaluation.across_seeds(per_seed[m]) for m in evaluation.METRICS}
             report["results"].setdefault(name, {})[algo] = {

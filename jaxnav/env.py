@@ -21,6 +21,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxnav import geometry, worlds
+from jaxnav.levels import Level
 from jaxnav.spaces import Box, Dict
 
 
@@ -405,14 +406,31 @@ class NavEnv:
 
     # ----------------------------------------------------------------- map sampling
     def reset_env(self, key, params: EnvParams):
-        """A fresh map, start and goal (SPEC §2). -> obs (obs_dim,), state."""
+        """A fresh map, start and goal (SPEC §2). -> obs (obs_dim,), state.
+        `reset_to_level(sample_level(key, params), params)`."""
+        return self.reset_to_level(self.sample_level(key, params), params)
+
+    def sample_level(self, key, params: EnvParams | None = None) -> Level:
+        """What a reset draws from `key` -> `jaxnav.levels.Level`: start and goal, heading,
+        obstacles (this env's world), and the key of the reset observation's noise. The key is
+        split in four, in that order: start/goal, heading, obstacles, noise."""
+        params = self.default_params if params is None else params
         k_sg, k_yaw, k_obs, k_noise = jax.random.split(key, 4)
         start, goal = self._sample_start_goal(k_sg, params)
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
         obstacles = self._world.obstacles(k_obs, start, goal, params, self.max_obstacles,
                                           self.max_vertices, self.placement_tries)
-        state = EnvState(pos=start, yaw=yaw, goal=goal, time=jnp.int32(0), prev_pos=start, **obstacles)
-        return self._observe(k_noise, state, params)[0], state
+        return Level(start=start, goal=goal, yaw=yaw, noise_key=k_noise, **obstacles)
+
+    def reset_to_level(self, level: Level, params: EnvParams | None = None) -> tuple[jax.Array, EnvState]:
+        """Start an episode from `level` -> obs (obs_dim,), state. The observation's noise comes
+        from `level.noise_key`, so `reset_env(key)` equals `reset_to_level(sample_level(key))`."""
+        params = self.default_params if params is None else params
+        state = EnvState(pos=level.start, yaw=level.yaw, goal=level.goal, centres=level.centres,
+                         shapes=level.shapes, num_vertices=level.num_vertices, active=level.active,
+                         dynamic=level.dynamic, velocity=level.velocity, time=jnp.int32(0),
+                         prev_pos=level.start)
+        return self._observe(level.noise_key, state, params)[0], state
 
     def _sample_start_goal(self, key, params: EnvParams):
         """Start and goal uniform in the spawn square, at least `min_start_goal_dist` apart

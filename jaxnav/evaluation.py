@@ -20,6 +20,7 @@ from flax import serialization
 
 from jaxnav import agents, scenarios, tao
 from jaxnav.env import EnvParams, NavEnv
+from jaxnav.levels import Level, num_levels
 from jaxnav.training import Episode, run_episode, seed_sharding
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
@@ -30,18 +31,33 @@ def episode_keys(seed: int, num_episodes: int) -> jax.Array:
     return jax.random.split(jax.random.PRNGKey(seed), num_episodes)
 
 
-def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int) -> Episode:
+LEVEL_BATCH = 500  # levels sampled at a time (bounds memory: map sampling is the widest computation)
+
+
+@functools.partial(jax.jit, static_argnames=("env",))
+def episode_levels(env: NavEnv, params: EnvParams, keys: jax.Array) -> Level:
+    """The levels (map, start, goal, reset noise) of the episodes of `keys` (E, 2) -> Level with
+    a leading (E,) axis: each key's reset half, as `rollouts` and `evaluate` split it. One jitted
+    program, which `evaluate` and `scripts/save_levels.py` both run, so that levels saved from a
+    seed and the seed's own evaluation start from the same bits."""
+    return jax.lax.map(lambda key: env.sample_level(jax.random.split(key)[0], params), keys,
+                       batch_size=min(LEVEL_BATCH, keys.shape[0]))
+
+
+def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
+             levels: Level | None = None) -> Episode:
     """One episode per key with `policy(window, key) -> action` -> Episode with a leading (E,) axis.
 
     The key fixes the map, start, goal and the per-step keys (dynamic obstacles, sensor noise)
-    whatever the policy does, so every policy meets the same episodes."""
+    whatever the policy does, so every policy meets the same episodes. With `levels` (E,),
+    episode i starts from `levels[i]` instead of its key's reset, and its key drives the steps."""
 
-    def one(key):
+    def one(key, level):
         k_reset, k_steps = jax.random.split(key)
-        obs0, state = env.reset_env(k_reset, params)
+        obs0, state = env.reset_env(k_reset, params) if level is None else env.reset_to_level(level, params)
         return run_episode(env, params, policy, k_steps, obs0, state, history, int(params.max_steps_in_episode))
 
-    return jax.vmap(one)(keys)
+    return jax.vmap(one)(keys, levels)
 
 
 def episode_metrics(eps: Episode) -> dict:
@@ -163,9 +179,11 @@ def policy_fn(hp: agents.HParams, params: dict):
 
 
 def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
-                    slots: int) -> dict:
+                    slots: int, levels: Level | None = None) -> dict:
     """The episodes of `keys` (E, 2), `slots` at a time, each slot starting the next episode as
-    soon as its own ends -> per-episode metrics (see `episode_metrics`), arrays (E,).
+    soon as its own ends -> per-episode metrics (see `episode_metrics`), arrays (E,). With
+    `levels` (E,), episode i starts from `levels[i]` (`NavEnv.reset_to_level`) instead of its
+    key's reset; the key still drives its steps.
 
     Same episodes, key for key, as `rollouts` (tested), but a batch of episodes no longer waits
     for its slowest one: the loop runs about sum(lengths) / slots steps (plus one tail) instead
@@ -175,7 +193,10 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
     E = keys.shape[0]
     S = min(slots, E)
     split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
-    starts = jax.lax.map(lambda k: env.reset_env(k, params), split[:, 0], batch_size=S)  # (E, ...)
+    if levels is None:
+        starts = jax.lax.map(lambda k: env.reset_env(k, params), split[:, 0], batch_size=S)  # (E, ...)
+    else:
+        starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=S)
 
     def start(idx):  # (S,) episode indices -> fresh slots
         obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
@@ -213,8 +234,13 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
 
 
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
-             slots: int = 500, devices=None, keep: int | None = None) -> dict:
+             slots: int = 500, devices=None, keep: int | None = None, levels: Level | None = None) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
+
+    With `levels` (a level set of E levels, `jaxnav.levels`), episode i starts from level i
+    instead of the reset of key i, and key i drives its steps (dynamic obstacles, sensor noise).
+    Without, the levels are `episode_levels(env, params, keys)`: one code path, so levels saved
+    from `keys` (`scripts/save_levels.py`) give the numbers of `keys` alone, bit for bit.
 
     Vmapped over seeds, and the seeds are sharded over `devices` (default: all local ones, as
     in training); each seed runs its episodes through `slots` parallel slots (`stream_episodes`),
@@ -223,18 +249,22 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
     the policy see only its last `keep` observations (`tao.forget_past`); None: all of them."""
     if keep is not None and not 1 <= keep <= hp.replay_history:
         raise ValueError(f"keep must lie in [1, {hp.replay_history}] for {hp.algorithm}, got {keep!r}")
+    if levels is None:
+        levels = episode_levels(env, params, keys)
+    elif num_levels(levels) != keys.shape[0]:
+        raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
     seeds = jax.tree.leaves(stacked)[0].shape[0]
     stacked = jax.device_put(stacked, seed_sharding(seeds, devices))
-    out = _evaluate(stacked, params, keys, env, hp, slots, keep)
+    out = _evaluate(stacked, params, keys, levels, env, hp, slots, keep)
     return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
 
 
 @functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep"))
-def _evaluate(stacked, params, keys, env, hp, slots, keep):
+def _evaluate(stacked, params, keys, levels, env, hp, slots, keep):
     def policy(p):
         act = policy_fn(hp, p)
         return act if keep is None else (lambda window, key: act(tao.forget_past(window, keep), key))
-    return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots))(stacked)
+    return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots, levels))(stacked)
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200) -> float:

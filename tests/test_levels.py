@@ -1,0 +1,137 @@
+"""Levels: reset = reset_to_level(sample_level), level files and their checks, evaluation on saved levels."""
+import importlib.util
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import agents, evaluation, levels
+from jaxnav.env import NavEnv
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, *name.split("/")))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    env, params = jaxnav.make("dynamic-v1")
+    lv = evaluation.episode_levels(env, params, evaluation.episode_keys(3, 5))  # the program of the test below
+    path = str(tmp_path_factory.mktemp("levels") / "dynamic-v1.npz")
+    levels.save(path, lv, levels.meta_for(env, "dynamic-v1", seed=3))
+    return env, params, lv, path
+
+
+def test_reset_is_reset_to_level_of_sample_level_bit_for_bit(saved):
+    """Sampled and reset in separate programs, the reset is bit for bit the one-program reset
+    (v0's resets are pinned by tests/test_worlds.py, through the same two halves)."""
+    env, params, lv, _ = saved  # evaluation.episode_levels: sample_level of each key's reset half
+    reset_keys = jax.vmap(lambda k: jax.random.split(k)[0])(evaluation.episode_keys(3, 5))
+    want = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(reset_keys, params)
+    got = jax.jit(jax.vmap(env.reset_to_level, in_axes=(0, None)))(lv, params)
+    jax.tree.map(np.testing.assert_array_equal, got, want)
+    assert isinstance(lv, levels.Level) and lv.shapes.shape == (5, env.max_obstacles, env.max_vertices, 2)
+    assert lv.noise_key.dtype == np.uint32 and lv.dynamic.sum() > 0
+
+
+def test_save_and_load_round_trip(saved):
+    env, params, lv, path = saved
+    got, meta = levels.load(path, env=env, scenario="dynamic")  # a bare name means the file's world
+    jax.tree.map(np.testing.assert_array_equal, got, lv)
+    assert meta == {"format": levels.FORMAT_VERSION, "world": "v1", "scenario": "dynamic-v1", "seed": 3, "levels": 5,
+                    "env": {"num_beams": 180, "beam_groups": 20, "max_obstacles": 12, "max_vertices": 16, "placement_tries": 16}}
+    assert levels.num_levels(levels.take(got, slice(1, 3))) == 2
+
+
+def _rewrite(src, dst, change):
+    with np.load(src) as data:
+        arrays = {k: data[k] for k in data.files}
+    change(arrays)
+    with open(dst, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    return dst
+
+
+def _meta(change):
+    def f(arrays):
+        meta = json.loads(str(arrays["meta"]))
+        change(meta)
+        arrays["meta"] = np.array(json.dumps(meta))
+    return f
+
+
+def test_bad_level_files_raise_a_clear_error(saved, tmp_path):
+    env, params, lv, path = saved
+    bad = lambda name, change: _rewrite(path, str(tmp_path / name), change)
+    cases = [
+        (str(tmp_path), "is not a file"),
+        (str(tmp_path / "missing.npz"), "is not a file"),
+        (bad("shape.npz", lambda a: a.update(shapes=a["shapes"][:, :, :10])), r"field 'shapes' has shape \(5, 12, 10, 2\)"),
+        (bad("count.npz", lambda a: a.update(goal=a["goal"][:4])), r"field 'goal' has shape \(4, 2\)"),
+        (bad("dtype.npz", lambda a: a.update(active=a["active"].astype(np.int32))), "field 'active' has dtype int32"),
+        (bad("field.npz", lambda a: a.pop("velocity")), r"missing field\(s\) \['velocity'\]"),
+        (bad("nometa.npz", lambda a: a.pop("meta")), "no 'meta' entry"),
+        (bad("format.npz", _meta(lambda m: m.update(format=99))), "level format 99"),
+        (bad("verts.npz", lambda a: a.update(num_vertices=a["num_vertices"] * 0 + 17)), r"num_vertices must lie in \[3, 16\]"),
+    ]
+    text = tmp_path / "text.npz"
+    text.write_text("not a zip")
+    cases.append((str(text), "is not a level file"))
+    np.save(tmp_path / "single.npy", np.zeros(3))
+    cases.append((str(tmp_path / "single.npy"), "is not a level file.*single array"))
+    for p, needle in cases:
+        with pytest.raises(ValueError, match=needle):
+            levels.load(p, env=env)
+    with pytest.raises(ValueError, match="holds levels of world v1, but the env is world v0"):
+        levels.load(path, env=NavEnv(world="v0"))
+    with pytest.raises(ValueError, match="saved for max_obstacles=12, but the env has max_obstacles=14"):
+        levels.load(path, env=NavEnv(max_obstacles=14))
+    with pytest.raises(ValueError, match="holds levels of dynamic-v1, not static3-v1"):
+        levels.load(path, env=env, scenario="static3-v1")
+    with pytest.raises(ValueError, match="meta lacks"):
+        levels.save(str(tmp_path / "x.npz"), lv, {"world": "v1"})
+    with pytest.raises(ValueError, match="belongs to world v0, but env is world v1"):
+        levels.meta_for(env, "static3-v0")
+
+
+def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
+    """save_levels.py writes the maps of a seeded evaluation; evaluate(levels=...) and eval.py
+    --levels on them give that evaluation's numbers, episode for episode."""
+    hp = agents.HParams(algorithm="td3")
+    stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    pol = str(tmp_path / "pol" / "td3")
+    evaluation.save_policies(pol, stacked, {}, "td3", {"world": "v1"})
+    out = str(tmp_path / "static1-v1.npz")
+    assert _script("scripts/save_levels.py").main(["--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", out]) == 0
+    env, params = jaxnav.make("static1-v1")
+    lv, meta = levels.load(out, env=env, scenario="static1-v1")
+    assert meta["seed"] == 4 and meta["levels"] == 5
+    keys = evaluation.episode_keys(4, 5)
+    jax.tree.map(np.testing.assert_array_equal, lv, evaluation.episode_levels(env, params, keys))
+    want = evaluation.evaluate(env, params, hp, stacked, keys)
+    got = evaluation.evaluate(env, params, hp, stacked, keys, levels=lv)
+    jax.tree.map(np.testing.assert_array_equal, got, want)
+    other = evaluation.evaluate(env, params, hp, stacked, evaluation.episode_keys(5, 5), levels=lv)
+    assert not np.array_equal(other["return"], want["return"])  # same maps, other step noise
+    with pytest.raises(ValueError, match="5 levels for 4 episode keys"):
+        evaluation.evaluate(env, params, hp, stacked, keys[:4], levels=lv)
+
+    cli = _script("eval.py")
+    assert cli.main(["--policies", pol, "--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", str(tmp_path / "a")]) == 0
+    assert cli.main(["--policies", pol, "--levels", out, "--seed", "4", "--out", str(tmp_path / "b")]) == 0
+    a, b = (json.load(open(tmp_path / d / "eval.json")) for d in "ab")
+    assert b["levels"] == {"static1-v1": out} and b["episodes"] == 5
+    assert a["results"]["static1-v1"]["td3"]["per_seed"] == b["results"]["static1-v1"]["td3"]["per_seed"]
+    np.testing.assert_allclose(b["results"]["static1-v1"]["td3"]["per_seed"]["goal_rate"], want["goal"].mean(1))
+    assert cli.main(["--policies", pol, "--levels", out, "--env", "static2"]) == 2
+    assert cli.main(["--policies", pol, "--levels", out, "--episodes", "6"]) == 2
+    assert cli.main(["--policies", pol, "--levels", str(tmp_path)]) == 2
+    assert "is not a file" in capsys.readouterr().err
