@@ -51,6 +51,19 @@ def test_save_and_load_round_trip(saved):
     assert levels.num_levels(levels.take(got, slice(1, 3))) == 2
 
 
+def test_committed_benchmark_levels_are_seed_0_of_every_v1_scenario(saved):
+    env, params, _, _ = saved
+    for name in jaxnav.scenario_names("v1"):
+        lv, meta = levels.load(os.path.join(ROOT, "results", "levels", f"{name}.npz"), env=env, scenario=name)
+        assert levels.num_levels(lv) == 1000 and meta["seed"] == 0, name
+    # They are today's generator's levels (the first five, sampled here in a smaller batch: equal to rounding).
+    first = levels.take(lv, slice(0, 5))
+    want = evaluation.episode_levels(env, jaxnav.make(name)[1], evaluation.episode_keys(0, 5))
+    for field in ("num_vertices", "active", "dynamic", "noise_key"):
+        np.testing.assert_array_equal(getattr(first, field), getattr(want, field))
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=1e-5), first, want)
+
+
 def _rewrite(src, dst, change):
     with np.load(src) as data:
         arrays = {k: data[k] for k in data.files}
