@@ -1,11 +1,17 @@
-"""Matplotlib drawings of a navigation state: obstacles, UAV and heading, goal, beams, trajectory."""
+"""Matplotlib drawings of a navigation state: obstacles, UAV and heading, goal, beams, trajectory;
+`animate` writes a GIF of an episode."""
 from __future__ import annotations
+
+import os
+from typing import Callable, Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
+import jax  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from jaxnav import geometry  # noqa: E402
@@ -74,3 +80,54 @@ def save_state(path: str, env: NavEnv, state: EnvState, params: EnvParams, **kwa
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def animate(
+    path: str,
+    env: NavEnv,
+    states: Sequence[EnvState] | EnvState,
+    params: EnvParams,
+    title: str | Callable[[int], str] | None = None,
+    trajectory: bool = True,
+    trajectory_color: str = "tab:red",
+    beams: bool = True,
+    fps: float = 10.0,
+    max_frames: int = 120,
+    dpi: int = 80,
+) -> int:
+    """Write a GIF of an episode to `path` -> the number of frames.
+
+    `states` is a list of (unbatched) states or one state pytree stacked along a leading time
+    axis (what `jax.lax.scan` of `env.step_env` returns). Frame t draws state t with
+    `draw_state` (beams, and the path flown so far when `trajectory`); `title` is a string or a
+    function of t. At most `max_frames` frames: a longer episode shows every k-th state (and the
+    last), played at `fps / k` frames per second so that it keeps its pace (`fps` states per
+    second)."""
+    if isinstance(states, (list, tuple)):
+        seq = list(states)
+    elif np.ndim(states.pos) == 2:
+        seq = [jax.tree.map(lambda x, t=t: x[t], states) for t in range(np.shape(states.pos)[0])]
+    else:
+        seq = []
+    if not seq or any(np.ndim(s.pos) != 1 for s in seq):
+        raise ValueError("states must be a non-empty list of unbatched states or states stacked along time")
+    if max_frames < 2:
+        raise ValueError(f"max_frames must be >= 2 (the first and last states), got {max_frames}")
+    n = len(seq)
+    stride = max(1, -(-(n - 1) // (max_frames - 1)))
+    frames = list(range(0, n, stride))
+    if frames[-1] != n - 1:
+        frames.append(n - 1)  # still at most max_frames
+    traj = np.array([np.asarray(s.pos) for s in seq])
+    fig, ax = plt.subplots(figsize=(5, 5))
+
+    def frame(t):
+        ax.clear()
+        draw_state(ax, env, seq[t], params, beams=beams, trajectory=traj[: t + 1] if trajectory else None,
+                   trajectory_color=trajectory_color, title=title(t) if callable(title) else title)
+
+    anim = FuncAnimation(fig, frame, frames=frames)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps / stride), dpi=dpi)
+    plt.close(fig)
+    return len(frames)

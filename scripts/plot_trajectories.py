@@ -21,11 +21,10 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav import agents, evaluation, scenarios, tao  # noqa: E402
-from jaxnav.render import ALGO_COLORS as COLORS, draw_state  # noqa: E402
+from jaxnav.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
 from eval import find_policies  # noqa: E402
 
 
@@ -107,20 +106,9 @@ def main() -> None:
         a = next(iter(ones))
         hp, one = ones[a]
         states, outcome = record(env, params, hp, one, keys[chosen[0]])
-        fig, ax = plt.subplots(figsize=(5, 5))
-        traj = np.array([np.asarray(s.pos) for s in states])
-
-        def frame(t):
-            ax.clear()
-            draw_state(ax, env, states[t], params, trajectory=traj[: t + 1], trajectory_color=COLORS[a],
-                       title=f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
-
-        stride = -(-len(states) // 120)  # at most ~120 frames keeps the GIF near 2 MB
-        frames = list(range(0, len(states), stride)) + ([len(states) - 1] if (len(states) - 1) % stride else [])
-        anim = FuncAnimation(fig, frame, frames=frames)
-        os.makedirs(os.path.dirname(args.gif) or ".", exist_ok=True)
-        anim.save(args.gif, writer=PillowWriter(fps=10 / stride), dpi=80)
-        print(f"wrote {args.gif} ({len(frames)} frames of {len(states)} steps)")
+        frames = animate(args.gif, env, states, params, trajectory_color=COLORS[a],  # ~120 frames: about 2 MB
+                         title=lambda t: f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
+        print(f"wrote {args.gif} ({frames} frames of {len(states)} steps)")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,43 @@
+"""Pictures from the library: a GIF of an episode with render.animate, and the README's training-loop example."""
+import os
+import re
+
+import jax
+import numpy as np
+import pytest
+from PIL import Image
+
+import jaxnav
+from jaxnav import render
+from test_env import ENV, empty_state
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_animate_writes_a_gif_from_stacked_or_listed_states(tmp_path):
+    params = jaxnav.make("training")[1]
+    box = [[6.0, 4.0], [7.0, 4.0], [7.0, 6.0], [6.0, 6.0]]
+    listed = [empty_state(params, [1.5 + 0.4 * t, 5.0], 0.0, [8.5, 5.0], [box]) for t in range(9)]
+    states = jax.tree.map(lambda *xs: np.stack(xs), *listed)  # stacked along time, as a scan returns them
+    path = str(tmp_path / "gif" / "episode.gif")
+    assert render.animate(path, ENV, states, params, title=lambda t: f"step {t}", max_frames=4, beams=False) == 4
+    with Image.open(path) as gif:
+        assert gif.n_frames == 4 and gif.size[0] > 100  # states 0, 3, 6 and the last, 8
+    assert render.animate(str(tmp_path / "b.gif"), ENV, listed[:3], params, title="three", beams=False) == 3
+    with pytest.raises(ValueError, match="non-empty list"):
+        render.animate(str(tmp_path / "c.gif"), ENV, [], params)
+    with pytest.raises(ValueError, match="non-empty list"):
+        render.animate(str(tmp_path / "c.gif"), ENV, listed[0], params)  # one unstacked state
+
+
+def test_the_readme_training_loop_example_runs_verbatim():
+    text = open(os.path.join(ROOT, "README.md")).read()
+    block = re.search(r"### Using the environment in your own training code\n.*?```python\n(.*?)```", text, re.S)
+    assert block, "README.md lost its training-loop example"
+    code = block.group(1)
+    assert len(code.strip().splitlines()) <= 16
+    scope = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    obs, reward, done = (np.asarray(scope[k]) for k in ("obs", "reward", "done"))
+    assert obs.shape == (100, 16, 23) and reward.shape == done.shape == (100, 16)
+    assert np.isfinite(obs).all() and ((obs >= 0) & (obs <= 1)).all() and done.any()
