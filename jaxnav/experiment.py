@@ -213,6 +213,9 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} "
         f"(world {config.world}) -> {out_dir}"
         + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
+        + (f" (note: {config.seeds} seeds do not divide over the {jax.local_device_count()} devices, so "
+           f"{n_dev} of them run; a multiple of {jax.local_device_count()} seeds uses them all)"
+           if n_dev < jax.local_device_count() else "")
         + (f" (resuming at episode {done})" if resume else "")
         + (" (--resume: no checkpoint yet, starting at episode 0)" if requested_resume and not resume else ""))
     t_start, done_start = time.time(), done
