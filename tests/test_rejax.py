@@ -17,10 +17,9 @@ def test_rejax_td3_trains_a_few_thousand_steps_on_the_native_env():
     steps = 4096
     algo = rejax.TD3.create(env=env, env_params=params, total_timesteps=steps, eval_freq=steps, num_envs=16,
                             buffer_size=steps, fill_buffer=512, batch_size=64, skip_initial_evaluation=True)
-    # rejax's own evaluation (greedy episodes on fresh maps, each cut at max_steps_in_episode), on
-    # 16 episodes instead of its default 128 to keep the test short.
-    algo = algo.replace(eval_callback=lambda a, ts, rng: rejax.evaluate.evaluate(
-        a.make_act(ts), rng, a.env, a.env_params, 16, a.env_params.max_steps_in_episode))
+    # rejax's own evaluation (greedy episodes on fresh maps, each cut at the
+    # env_params.max_steps_in_episode it reads itself), on 16 episodes instead of its default 128.
+    algo = algo.replace(eval_callback=lambda a, ts, rng: rejax.evaluate.evaluate(a.make_act(ts), rng, a.env, a.env_params, 16))
     ts, (lengths, returns) = jax.jit(algo.train)(jax.random.PRNGKey(0))
     lengths, returns = np.asarray(lengths), np.asarray(returns)
     assert int(ts.global_step) == steps and int(ts.replay_buffer.num_entries) == steps
