@@ -48,13 +48,9 @@ def visible_slots(env: NavEnv, state: EnvState, params: EnvParams, edges=None) -
     """Which obstacle slots the rangefinder sees in `state` -> (M + 1,) bool; the last entry: any wall.
 
     Slot j is visible when it is the first hit, within `max_range`, of at least one beam of the
-    noiseless scan (`geometry.nearest_segment` on the arrays `NavEnv.scan` casts: the same frame,
-    so the same hit/miss decision per beam). Noise does not change which beams hit."""
-    segs, mask = env.obstacle_segments(state, params) if edges is None else edges
-    c, s = jnp.cos(state.yaw), jnp.sin(state.yaw)
-    rel = segs - state.pos
-    local = jnp.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], axis=-1)
-    rel_angles = params.fov_half_angle * jnp.linspace(-1.0, 1.0, env.num_beams)
+    noiseless scan (`geometry.nearest_segment` on `NavEnv.beam_frame`, the arrays `NavEnv.scan`
+    casts: the same hit/miss decision per beam). Noise does not change which beams hit."""
+    local, mask, rel_angles = env.beam_frame(state, params, edges)
     idx = geometry.nearest_segment(jnp.zeros(2), rel_angles, local, mask, params.max_range)
     M, V = env.max_obstacles, env.max_vertices
     slot = jnp.where(idx < 0, -1, jnp.minimum(idx // V, M))  # edges are slot-major; walls (M·V..) -> M

@@ -372,16 +372,23 @@ class NavEnv:
         mask = jnp.concatenate([mask, jnp.ones(4, bool)])
         return segs, mask
 
-    def scan(self, key, state: EnvState, params: EnvParams, edges=None) -> jax.Array:
-        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,).
-        `edges` is `obstacle_segments(state, params)` when the caller already has it."""
+    def beam_frame(self, state: EnvState, params: EnvParams, edges=None):
+        """The sensor's view in the UAV's frame (origin at the UAV, x along its heading) ->
+        segments (E, 2, 2), mask (E,), beam angles relative to the heading (N,). `edges` is
+        `obstacle_segments(state, params)` when the caller already has it."""
         segs, mask = self.obstacle_segments(state, params) if edges is None else edges
-        # Cast in the UAV's frame: the beams' relative angles do not depend on the state, so their
-        # sines and cosines are computed once per batch instead of 2N times per environment.
+        # In this frame the beams' relative angles do not depend on the state, so their sines and
+        # cosines are computed once per batch instead of 2N times per environment.
         c, s = jnp.cos(state.yaw), jnp.sin(state.yaw)
         rel = segs - state.pos
         local = jnp.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], axis=-1)
         rel_angles = params.fov_half_angle * jnp.linspace(-1.0, 1.0, self.num_beams)
+        return local, mask, rel_angles
+
+    def scan(self, key, state: EnvState, params: EnvParams, edges=None) -> jax.Array:
+        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,).
+        `edges` is `obstacle_segments(state, params)` when the caller already has it."""
+        local, mask, rel_angles = self.beam_frame(state, params, edges)
         dist = geometry.cast_rays(jnp.zeros(2), rel_angles, local, mask, params.max_range)
         hit = dist < params.max_range
         noise = params.sensor_noise * jax.random.normal(key, dist.shape)
