@@ -46,6 +46,20 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     return found
 
 
+def check_request(env_names: list[str], algos: list[str], policies: str) -> dict[str, str]:
+    """Raise on an unknown scenario (`all`, `all-vN` allowed) or algorithm, or a missing policy
+    folder -> the policy folders found there for `algos` (algo -> folder; may be empty)."""
+    for name in env_names:
+        if scenarios.split_name(name)[0] != "all":
+            scenarios.full_name(name)  # raises on an unknown scenario
+    unknown = [a for a in algos if a not in agents.ALGORITHMS]
+    if unknown:
+        raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
+    if not os.path.isdir(policies):
+        raise FileNotFoundError(f"no policy folder {policies!r}")
+    return {a: d for a, d in find_policies(policies, algos).items() if a in algos}
+
+
 def _nan_to_none(x):
     if isinstance(x, dict):
         return {k: _nan_to_none(v) for k, v in x.items()}
@@ -98,16 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         counts = {name: levels.num_levels(lv) for name, (_, lv) in level_sets.items()}
         if args.episodes is None:
             args.episodes = 3000 if not counts else next(iter(counts.values())) if len(set(counts.values())) == 1 else counts
-        for name in args.env:
-            base, version = scenarios.split_name(name)
-            if base != "all":
-                scenarios.full_name(name)  # raises on an unknown scenario
-        unknown = [a for a in args.algos if a not in agents.ALGORITHMS]
-        if unknown:
-            raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
-        if not os.path.isdir(args.policies):
-            raise FileNotFoundError(f"no policy folder {args.policies!r}")
-        found = {a: d for a, d in find_policies(args.policies, args.algos).items() if a in args.algos}
+        found = check_request(args.env, args.algos, args.policies)
         if not found:
             raise FileNotFoundError(
                 f"no trained policies for {', '.join(args.algos)} in {args.policies!r}. Train them with "

@@ -32,7 +32,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, census, evaluation, scenarios, training  # noqa: E402
+from jaxnav import agents, census, evaluation, training  # noqa: E402
 
 COLUMNS = ("goal",) + census.COLLISION_CLASSES + census.TIMEOUT_CLASSES
 
@@ -85,20 +85,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=os.path.join("results", "eval", "census.json"))
     args = p.parse_args(argv)
 
-    import eval as eval_cli  # the repository's eval.py: find_policies
+    import eval as eval_cli  # the repository's eval.py: check_request
 
     try:
         if args.episodes < 1 or args.batch < 1:
             raise ValueError("--episodes and --batch must be >= 1")
-        for name in args.env:
-            if scenarios.split_name(name)[0] != "all":
-                scenarios.full_name(name)  # raises on an unknown scenario
-        unknown = [a for a in args.algos if a not in agents.ALGORITHMS]
-        if unknown:
-            raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
-        if not os.path.isdir(args.policies):
-            raise FileNotFoundError(f"no policy folder {args.policies!r}")
-        found = {a: d for a, d in eval_cli.find_policies(args.policies, args.algos).items() if a in args.algos}
+        found = eval_cli.check_request(args.env, args.algos, args.policies)
         if not found:
             raise FileNotFoundError(f"no policies for {', '.join(args.algos)} in {args.policies!r}")
         loaded = {}
