@@ -53,9 +53,9 @@ def stats(name: str, num_maps: int, seed: int, cell: float, reach_maps: int) -> 
 
 def calibrate(name: str, num_maps: int, seed: int, cell: float, iters: int = 8) -> tuple[float, float]:
     """The area scale whose mean covered fraction is ρ (secant on common random maps)."""
-    _, base = sample_maps(name, 1, seed)
-    rho = scenarios.SCENARIOS[scenarios.split_name(name)[0]][2]
-    f = lambda c: mapstats.covered(sample_maps(name, num_maps, seed, area_scale=c)[1], 10.0, cell).mean() - rho
+    params = jaxnav.make(name)[1]
+    f = lambda c: mapstats.covered(sample_maps(name, num_maps, seed, area_scale=c)[1], params.map_size,
+                                   cell).mean() - params.density
     c0, c1 = 1.0, 1.5
     f0, f1 = f(c0), f(c1)
     for _ in range(iters):
@@ -63,7 +63,7 @@ def calibrate(name: str, num_maps: int, seed: int, cell: float, iters: int = 8) 
             break
         c0, c1, f0 = c1, c1 - f1 * (c1 - c0) / (f1 - f0), f1
         f1 = f(c1)
-    return c1, f1 + rho
+    return c1, f1 + params.density
 
 
 def main(argv=None) -> int:
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     if args.calibrate:
         for name in scenarios.scenario_names("v1"):
             c, cov = calibrate(name, args.maps, args.seed, args.cell)
-            print(f"{name}: area_scale {c:.3f} -> covered {cov:.4f} (rho {scenarios.SCENARIOS[name[:-3]][2]})", flush=True)
+            print(f"{name}: area_scale {c:.3f} -> covered {cov:.4f} (rho {jaxnav.make(name)[1].density})", flush=True)
         return 0
 
     cols = ["scenario", "vertices", "obstacles", "solidity", "pocket", "pocket>0.5", "rho", "covered",
