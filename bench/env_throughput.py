@@ -1,14 +1,24 @@
 """Environment throughput: steps per second with random actions inside a jitted `lax.scan`.
 
-    python bench/env_throughput.py                 # all scenarios, 1/64/1024/4096 envs
-    python bench/env_throughput.py --quick         # training only, 64 and 1024 envs
-    python bench/env_throughput.py --vs-jaxnav     # also JaxMARL's JaxNav, same process
+    python bench/env_throughput.py                  # all scenarios, 1/64/1024/4096 envs
+    python bench/env_throughput.py --quick          # training only, 64 and 1024 envs
+    python bench/env_throughput.py --vs-jaxnav      # also JaxMARL's JaxNav, same process, same way
+    python bench/env_throughput.py --chunks         # auto-reset chunk sizes at 1024 envs
+    python bench/env_throughput.py --devices 2      # also the batch split over 2 host devices
 
-For each batch size it times two ways of stepping:
-* `vmap(step)`: gymnax's convention, every environment computes a reset on every step;
-* `step_batch`: the same results, resetting only the environments whose episode ended.
+Every rollout keeps what a consumer reads from a step, the observation, the reward and `done`
+(it sums them into its output), so XLA cannot delete the sensor or the reward as dead code. For
+each batch size it times three ways of stepping:
+* `vmap(step)`: `jax.vmap(env.step)`, the call every consumer makes (auto-reset resets only the
+  environments that finished, `jaxnav.autoreset`);
+* `select`: the same step with auto-reset written the naive way (gymnax's), which under vmap
+  samples a new map for every environment on every step: what `vmap(step)` would cost without
+  `jaxnav.autoreset`;
+* `step_env`: the step without any reset, the ceiling.
 It also times map sampling alone (resets per second). Figures are medians of `--repeats` runs
 after compilation; one compiled program serves all five scenarios (params are arguments).
+`--devices D` runs D host devices (one per core) and splits the batch over them with `shard_map`,
+each device stepping its own `vmap(step)`.
 """
 from __future__ import annotations
 
@@ -17,34 +27,66 @@ import os
 import platform
 import sys
 
+if "--devices" in sys.argv:  # host devices must be set before jax starts
+    n = sys.argv[sys.argv.index("--devices") + 1]
+    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}"
+
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from jax.sharding import Mesh, PartitionSpec  # noqa: E402
 
 import jaxnav  # noqa: E402
+from jaxnav import autoreset  # noqa: E402
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
-def make_rollout(env: jaxnav.NavEnv, n: int, steps: int, batched: bool):
+def select_step(env: jaxnav.NavEnv):
+    """`env.step` with the auto-reset written as gymnax writes it: reset, then select."""
+
+    def step(key, state, action, params):
+        k_step, k_reset = jax.random.split(key)
+        obs, st, reward, done, info = env.step_env(k_step, state, action, params)
+        obs_re, st_re = env.reset_env(k_reset, params)
+        st = jax.tree.map(lambda re, s: jax.lax.select(done, re, s), st_re, st)
+        return jax.lax.select(done, obs_re, obs), st, reward, done, info
+
+    return step
+
+
+def local_rollout(env: jaxnav.NavEnv, step, n: int, steps: int):
+    """key, params -> the sum of every observation, reward and done of `steps` steps of n envs."""
+
     def rollout(key, params):
         k0, k1 = jax.random.split(key)
         _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k0, n), params)
+        vstep = jax.vmap(step, in_axes=(0, 0, 0, None))
 
-        def body(state, k):
+        def body(carry, k):
+            state, total = carry
             ka, ks = jax.random.split(k)
             actions = jax.random.uniform(ka, (n, 2), minval=-1.0, maxval=1.0)
-            keys = jax.random.split(ks, n)
-            if batched:
-                _, state, reward, done, _ = env.step_batch(keys, state, actions, params)
-            else:
-                _, state, reward, done, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, state, actions, params)
-            return state, done.sum()
+            obs, state, reward, done = vstep(jax.random.split(ks, n), state, actions, params)[:4]
+            return (state, total + obs.sum() + reward.sum() + done.sum()), None
 
-        state, dones = jax.lax.scan(body, state, jax.random.split(k1, steps))
-        return dones.sum()
+        return jax.lax.scan(body, (state, jnp.float32(0.0)), jax.random.split(k1, steps))[0][1]
 
-    return jax.jit(rollout)
+    return rollout
+
+
+def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1):
+    """The jitted rollout; with several devices each runs n / devices envs (`shard_map`)."""
+    if devices == 1:
+        return jax.jit(local_rollout(env, step, n, steps))
+    mesh = Mesh(np.array(jax.devices()[:devices]), ("env",))
+    inner = local_rollout(env, step, n // devices, steps)
+    # check_vma=False: a reset state's counters are constants, which shard_map's loop-carry type
+    # check would otherwise ask to mark as varying by hand.
+    spread = jax.shard_map(lambda k, p: inner(k[0], p)[None], mesh=mesh, check_vma=False,
+                           in_specs=(PartitionSpec("env"), PartitionSpec()), out_specs=PartitionSpec("env"))
+    return jax.jit(lambda key, params: spread(jax.random.split(key, devices), params).sum())
 
 
 def make_resets(env: jaxnav.NavEnv, n: int):
@@ -65,24 +107,31 @@ def broadcast_cast_rays(origin, angles, segments, mask, max_range):
     return jnp.min(jnp.where(ok, t, max_range), axis=1)
 
 
-def cast_pairs_per_second(env, n: int, repeats: int) -> dict:
-    """Ray casting alone on `training` maps: (beam, edge) pairs per second, both ways."""
+def cast_seconds(env, n: int, repeats: int) -> dict:
+    """Ray casting alone on `training` maps, 180 beams, three ways -> seconds per batch of n."""
     from jaxnav import geometry
 
     params = jaxnav.make("training")[1]
     _, states = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), n), params)
-    segs, mask = jax.vmap(env.obstacle_segments, in_axes=(0, None))(states, params)
-    angles = jax.vmap(env.beam_angles, in_axes=(0, None))(states, params)
-    pairs = n * env.num_beams * segs.shape[1]
+    local, mask, angles = jax.vmap(env.beam_frame, in_axes=(0, None))(states, params)
+    rings, num_vertices, count = jax.vmap(env.sensor_rings, in_axes=(0, None))(states, params)
+    o, R = jnp.zeros(2), params.max_range
+    ways = {
+        "broadcast": (lambda s, m, r, v, c: broadcast_cast_rays(o, angles[0], s, m, R), "segments"),
+        "cast_rays": (lambda s, m, r, v, c: geometry.cast_rays(o, angles[0], s, m, R), "segments"),
+        "cast_rays_rings": (lambda s, m, r, v, c: geometry.cast_rays_rings(o, angles[0], r, v, R, c), "rings"),
+    }
     out = {}
-    for name, fn in [("broadcast", broadcast_cast_rays), ("cast_rays", geometry.cast_rays)]:
-        f = jax.jit(jax.vmap(lambda o, a, s, m: fn(o, a, s, m, params.max_range)))
-        out[name] = pairs / median_time(f, states.pos, angles, segs, mask, repeats=repeats)
+    for name, (fn, _) in ways.items():
+        f = jax.jit(lambda *a: jax.vmap(fn)(*a).sum())
+        out[name] = median_time(f, local, mask, rings, num_vertices, count, repeats=repeats)
+    out["edges"] = (local.shape[1], int(mask.sum(1).max()), int(count.max()) * rings.shape[2])
     return out
 
 
 def jaxmarl_jaxnav_steps_per_second(n: int, steps: int, repeats: int) -> float:
-    """JaxMARL's JaxNav, one agent, its defaults (lidar ray-marched over an occupancy grid)."""
+    """JaxMARL's JaxNav, one agent, its defaults (lidar ray-marched over an occupancy grid),
+    keeping its observation, reward and done like ours."""
     from jaxmarl import make as jm_make
 
     env = jm_make("jaxnav", num_agents=1)
@@ -91,14 +140,15 @@ def jaxmarl_jaxnav_steps_per_second(n: int, steps: int, repeats: int) -> float:
         k0, k1 = jax.random.split(key)
         _, state = jax.vmap(env.reset)(jax.random.split(k0, n))
 
-        def body(state, k):
+        def body(carry, k):
+            state, total = carry
             ka, ks = jax.random.split(k)
             acts = jax.random.uniform(ka, (n, 2), minval=-1.0, maxval=1.0)
-            actions = {a: acts for a in env.agents}
-            _, state, _, dones, _ = jax.vmap(env.step)(jax.random.split(ks, n), state, actions)
-            return state, dones["__all__"].sum()
+            obs, state, rew, dones, _ = jax.vmap(env.step)(jax.random.split(ks, n), state, {a: acts for a in env.agents})
+            kept = sum(obs[a].sum() + rew[a].sum() for a in env.agents) + dones["__all__"].sum()
+            return (state, total + kept), None
 
-        return jax.lax.scan(body, state, jax.random.split(k1, steps))[1].sum()
+        return jax.lax.scan(body, (state, jnp.float32(0.0)), jax.random.split(k1, steps))[0][1]
 
     return n * steps / median_time(jax.jit(rollout), jax.random.PRNGKey(0), repeats=repeats)
 
@@ -110,43 +160,64 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100, help="steps per timed scan")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="training only, 64 and 1024 envs")
-    parser.add_argument("--vs-jaxnav", action="store_true", help="also time JaxMARL's JaxNav (pip install jaxmarl)")
+    parser.add_argument("--vs-jaxnav", action="store_true", help="also time JaxMARL's JaxNav (pip install -e '.[bench]')")
+    parser.add_argument("--chunks", action="store_true", help="time auto-reset chunk fractions at 1024 envs, training")
+    parser.add_argument("--devices", type=int, default=1, help="also time the batch split over this many host devices")
     args = parser.parse_args()
     if args.quick:
         args.envs, args.scenarios = [64, 1024], ["training"]
 
     env = jaxnav.NavEnv()
-    print(f"# jax {jax.__version__} on {jax.devices()[0].device_kind}, {os.cpu_count()} cpus, {platform.processor() or platform.machine()}")
-    print(f"# medians of {args.repeats} runs of {args.steps} steps after compilation")
-    print(f"{'scenario':>9} {'envs':>5} {'vmap(step)/s':>13} {'step_batch/s':>13} {'resets/s':>10}")
+    print(f"# jax {jax.__version__} on {jax.devices()[0].device_kind}, {os.cpu_count()} cpus, "
+          f"{platform.processor() or platform.machine()}; world {env.world}")
+    print(f"# medians of {args.repeats} runs of {args.steps} steps after compilation; observation, reward and done kept")
+    if args.chunks:
+        n, params = 1024, jaxnav.make("training")[1]
+        for frac in [1 / 8, 1 / 16, 1 / 32, 1 / 64, 1 / 128]:
+            autoreset.CHUNK_FRACTION = frac  # read when the step is traced; a fresh rollout retraces
+            t = median_time(make_rollout(env, env.step, n, args.steps), jax.random.PRNGKey(0), params, repeats=args.repeats)
+            print(f"chunk 1/{round(1 / frac):<4} ({max(1, round(n * frac)):>3} resets per iteration): {n * args.steps / t:>10,.0f} steps/s", flush=True)
+        return
+    ways = {"vmap(step)": env.step, "select": select_step(env), "step_env": env.step_env}
+    head = f"{'scenario':>9} {'envs':>5} " + " ".join(f"{w + '/s':>13}" for w in ways) + f" {'resets/s':>10}"
+    if args.devices > 1:
+        head += f" {f'vmap(step) x{args.devices} dev/s':>22}"
+    print(head)
     results = {}
     for n in args.envs:
-        plain, batched, resets = make_rollout(env, n, args.steps, False), make_rollout(env, n, args.steps, True), make_resets(env, n)
+        progs = {w: make_rollout(env, step, n, args.steps) for w, step in ways.items()}
+        resets = make_resets(env, n)
+        spread = make_rollout(env, env.step, n, args.steps, args.devices) if args.devices > 1 and n % args.devices == 0 else None
         for name in args.scenarios:
             params = jaxnav.make(name)[1]
             key = jax.random.PRNGKey(0)
-            t_plain = median_time(plain, key, params, repeats=args.repeats)
-            t_batch = median_time(batched, key, params, repeats=args.repeats)
-            t_reset = median_time(resets, key, params, repeats=args.repeats)
-            sps_plain, sps_batch = n * args.steps / t_plain, n * args.steps / t_batch
-            results[(name, n)] = sps_batch
-            print(f"{name:>9} {n:>5} {sps_plain:>13,.0f} {sps_batch:>13,.0f} {n / t_reset:>10,.0f}", flush=True)
-    cast = cast_pairs_per_second(env, 1024, args.repeats)
-    print(f"ray casting alone, 1024 envs x 180 beams x 124 edges: broadcast {cast['broadcast'] / 1e9:.2f} G pairs/s, "
-          f"cast_rays {cast['cast_rays'] / 1e9:.2f} G pairs/s ({cast['cast_rays'] / cast['broadcast']:.1f}x)", flush=True)
+            sps = {w: n * args.steps / median_time(p, key, params, repeats=args.repeats) for w, p in progs.items()}
+            results[(name, n)] = sps["vmap(step)"]
+            line = f"{name:>9} {n:>5} " + " ".join(f"{sps[w]:>13,.0f}" for w in ways)
+            line += f" {n / median_time(resets, key, params, repeats=args.repeats):>10,.0f}"
+            if spread is not None:
+                line += f" {n * args.steps / median_time(spread, key, params, repeats=args.repeats):>22,.0f}"
+            print(line, flush=True)
+    cast = cast_seconds(env, 1024, args.repeats)
+    E, live, visited = cast["edges"]
+    print(f"ray casting alone, 1024 envs x 180 beams on training ({E} edge slots, at most {live} real, "
+          f"{visited} visited by the ring loop): " + ", ".join(
+              f"{w} {cast[w] * 1e3:.2f} ms" for w in ["broadcast", "cast_rays", "cast_rays_rings"]) +
+          f" ({cast['cast_rays'] / cast['cast_rays_rings']:.1f}x over cast_rays, "
+          f"{cast['broadcast'] / cast['cast_rays_rings']:.1f}x over broadcast)", flush=True)
     if args.vs_jaxnav:
         try:
             import jaxmarl  # noqa: F401
         except ImportError:
             print("# --vs-jaxnav: jaxmarl is not installed (pip install -e '.[bench]')")
             return
-        for n in [n for n in args.envs if n in (64, 1024)]:
-            theirs = jaxmarl_jaxnav_steps_per_second(n, args.steps, args.repeats)
-            ours = results.get(("training", n))
-            line = f"JaxMARL JaxNav, 1 agent, {n:>5} envs: {theirs:>10,.0f} steps/s"
-            if ours:
-                line += f"   jaxnav training step_batch / JaxNav = {ours / theirs:.1f}x"
-            print(line, flush=True)
+        theirs = {n: jaxmarl_jaxnav_steps_per_second(n, args.steps, args.repeats) for n in [64, 1024]}
+        for n, sps in theirs.items():
+            print(f"JaxMARL JaxNav, 1 agent, {n:>5} envs: {sps:>10,.0f} steps/s", flush=True)
+        best = max(theirs, key=theirs.get)
+        for n in [n for n in args.envs if ("training", n) in results]:
+            print(f"jaxnav training vmap(step) at {n} envs / JaxNav at its best batch ({best}): "
+                  f"{results[('training', n)] / theirs[best]:.1f}x", flush=True)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxnav import geometry, worlds
+from jaxnav import autoreset, geometry, worlds
 from jaxnav.levels import Level
 from jaxnav.spaces import Box, Dict
 
@@ -195,8 +195,7 @@ class NavEnv:
         the swept one on `state.prev_pos -> state.pos` included) -> () bool. Equals the `info
         ["terminated"]` of the step that produced `state`; False for a reset state."""
         params = self.default_params if params is None else params
-        edges = self.obstacle_segments(state, params)
-        collision = self._collides(state.prev_pos, state, params, edges)
+        collision = self._collides(state.prev_pos, state, params)
         goal = ~collision & (jnp.linalg.norm(state.pos - state.goal) <= params.goal_radius)
         return goal | collision
 
@@ -228,52 +227,17 @@ class NavEnv:
         action: jax.Array,
         params: EnvParams | None = None,
     ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, dict[str, Any]]:
-        """One step with auto-reset. action (2,) -> obs (obs_dim,), state, reward (), done (), info."""
+        """One step with auto-reset. action (2,) -> obs (obs_dim,), state, reward (), done (), info.
+
+        Under `jax.vmap` (nested too) only the environments that finished sample a new map
+        (`jaxnav.autoreset.where_done`); the results are those of resetting every environment and
+        selecting, as gymnax's own auto-reset does."""
         params = self.default_params if params is None else params
         key_step, key_reset = jax.random.split(key)
         obs_st, state_st, reward, done, info = self.step_env(key_step, state, action, params)
-        obs_re, state_re = self.reset_env(key_reset, params)
-        state = jax.tree.map(lambda re, st: jax.lax.select(done, re, st), state_re, state_st)
-        obs = jax.lax.select(done, obs_re, obs_st)
+        obs, state = autoreset.where_done(self.reset_env, done, key_reset, obs_st, state_st, params)
         info["obs"] = obs_st
         return obs, state, reward, done, info
-
-    def step_batch(
-        self,
-        keys: jax.Array,
-        states: EnvState,
-        actions: jax.Array,
-        params: EnvParams,
-        reset_chunk: int | None = None,
-    ):
-        """`jax.vmap(step)` over a batch that shares `params`, with the same results, but sampling
-        a new map only for the environments that finished.
-
-        keys (B,), states (B, ...), actions (B, 2) -> obs (B, obs_dim), states, reward (B,),
-        done (B,), info. Under plain vmap every environment pays for a reset (map sampling)
-        on every step, because `select` evaluates both branches; here the finished ones are
-        gathered `reset_chunk` at a time (default B/16) in a `while_loop`, reset, and scattered
-        back, so the cost follows the number of episodes that actually end.
-        """
-        B = keys.shape[0]
-        C = reset_chunk or max(1, B // 16)
-        split = jax.vmap(jax.random.split)(keys)
-        obs, st, reward, done, info = jax.vmap(self.step_env, in_axes=(0, 0, 0, None))(
-            split[:, 0], states, actions, params)
-        info["obs"] = obs
-        order = jnp.concatenate([jnp.argsort(~done, stable=True), jnp.zeros(C, jnp.int32)])
-        n_done = jnp.sum(done)
-
-        def body(carry):
-            i, obs, st = carry
-            idx = jax.lax.dynamic_slice(order, (i * C,), (C,))
-            obs_re, st_re = jax.vmap(self.reset_env, in_axes=(0, None))(split[idx, 1], params)
-            dest = jnp.where(i * C + jnp.arange(C) < n_done, idx, B)  # B is out of range: dropped
-            put = lambda a, b: a.at[dest].set(b, mode="drop")
-            return i + 1, put(obs, obs_re), jax.tree.map(put, st, st_re)
-
-        _, obs, st = jax.lax.while_loop(lambda c: c[0] * C < n_done, body, (jnp.int32(0), obs, st))
-        return obs, st, reward, done, info
 
     # ----------------------------------------------------------------- dynamics
     def step_env(self, key, state: EnvState, action, params: EnvParams):
@@ -293,11 +257,9 @@ class NavEnv:
         new = state.replace(pos=pos, yaw=yaw, centres=centres, velocity=velocity, time=state.time + 1,
                             prev_pos=state.pos)
 
-        # One set of edges serves the swept collision test and the sensor (walls are the last 4).
-        edges = self.obstacle_segments(new, params)
-        collision = self._collides(state.pos, new, params, edges)
+        collision = self._collides(state.pos, new, params)
         goal = ~collision & (jnp.linalg.norm(pos - state.goal) <= params.goal_radius)
-        obs, nearest = self._observe(key_noise, new, params, edges)
+        obs, nearest = self._observe(key_noise, new, params)
         shaping = (
             params.alpha * v
             - params.beta * jnp.abs(w)
@@ -346,7 +308,7 @@ class NavEnv:
         swept = jnp.any(crossed.reshape(state.centres.shape[0], -1), axis=1)
         return touch | swept, wall
 
-    def _collides(self, prev_pos, state: EnvState, params: EnvParams, edges) -> jax.Array:
+    def _collides(self, prev_pos, state: EnvState, params: EnvParams, edges=None) -> jax.Array:
         """Disk out of the map, disk touching an obstacle, inside one, or the step's segment
         crossing an edge: any of `contacts`."""
         obstacles, wall = self.contacts(prev_pos, state, params, edges)
@@ -375,28 +337,46 @@ class NavEnv:
     def beam_frame(self, state: EnvState, params: EnvParams, edges=None):
         """The sensor's view in the UAV's frame (origin at the UAV, x along its heading) ->
         segments (E, 2, 2), mask (E,), beam angles relative to the heading (N,). `edges` is
-        `obstacle_segments(state, params)` when the caller already has it."""
+        `obstacle_segments(state, params)` when the caller already has it. The scan casts the
+        same edges as rings (`sensor_rings`)."""
         segs, mask = self.obstacle_segments(state, params) if edges is None else edges
-        # In this frame the beams' relative angles do not depend on the state, so their sines and
-        # cosines are computed once per batch instead of 2N times per environment.
-        c, s = jnp.cos(state.yaw), jnp.sin(state.yaw)
-        rel = segs - state.pos
-        local = jnp.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], axis=-1)
-        rel_angles = params.fov_half_angle * jnp.linspace(-1.0, 1.0, self.num_beams)
-        return local, mask, rel_angles
+        return self._to_frame(segs, state), mask, self._rel_angles(params)
 
-    def scan(self, key, state: EnvState, params: EnvParams, edges=None) -> jax.Array:
-        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,).
-        `edges` is `obstacle_segments(state, params)` when the caller already has it."""
-        local, mask, rel_angles = self.beam_frame(state, params, edges)
-        dist = geometry.cast_rays(jnp.zeros(2), rel_angles, local, mask, params.max_range)
+    def sensor_rings(self, state: EnvState, params: EnvParams):
+        """What the rangefinder sees as closed rings in the UAV's frame -> rings (1 + M, V, 2),
+        num_vertices (1 + M,) (0 for an absent obstacle), rings to visit (): the map walls first
+        (4 corners, padded), then the obstacle slots; the count stops after the last active slot."""
+        L, V = params.map_size, self.max_vertices
+        corners = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L
+        walls = jnp.concatenate([corners, jnp.broadcast_to(corners[:1], (V - 4, 2))]) if V > 4 else corners
+        rings = jnp.concatenate([walls[None], state.centres[:, None, :] + state.shapes])
+        num_vertices = jnp.concatenate([jnp.array([4], jnp.int32), jnp.where(state.active, state.num_vertices, 0)])
+        slot = jnp.arange(1, self.max_obstacles + 1)
+        return self._to_frame(rings, state), num_vertices, 1 + jnp.max(jnp.where(state.active, slot, 0))
+
+    def _to_frame(self, points, state: EnvState):
+        """World points (..., 2) -> the UAV's frame. In this frame the beams' relative angles do
+        not depend on the state, so their sines and cosines are computed once per batch instead
+        of 2N times per environment."""
+        c, s = jnp.cos(state.yaw), jnp.sin(state.yaw)
+        rel = points - state.pos
+        return jnp.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], axis=-1)
+
+    def _rel_angles(self, params: EnvParams) -> jax.Array:
+        return params.fov_half_angle * jnp.linspace(-1.0, 1.0, self.num_beams)
+
+    def scan(self, key, state: EnvState, params: EnvParams) -> jax.Array:
+        """The rangefinder's N noisy beam readings (eq. 3), clipped to [0, s̄] -> (N,)."""
+        rings, num_vertices, count = self.sensor_rings(state, params)
+        dist = geometry.cast_rays_rings(jnp.zeros(2), self._rel_angles(params), rings, num_vertices,
+                                        params.max_range, count)
         hit = dist < params.max_range
         noise = params.sensor_noise * jax.random.normal(key, dist.shape)
         return jnp.clip(dist + jnp.where(hit, noise, 0.0), 0.0, params.max_range)
 
-    def _observe(self, key, state: EnvState, params: EnvParams, edges=None):
+    def _observe(self, key, state: EnvState, params: EnvParams):
         """-> observation (obs_dim,), nearest group reading in metres ()."""
-        groups = self.scan(key, state, params, edges).reshape(self.beam_groups, -1).min(axis=1)
+        groups = self.scan(key, state, params).reshape(self.beam_groups, -1).min(axis=1)
         delta = state.goal - state.pos
         psi = jnp.arctan2(delta[1], delta[0]) - state.yaw
         head = jnp.stack([

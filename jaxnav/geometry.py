@@ -17,6 +17,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxnav._jaxutil import varying_like
+
 # Below this |cross|, a segment's supporting line is treated as passing through the ray origin.
 _COLLINEAR_EPS = 1e-12
 
@@ -158,11 +160,8 @@ def cast_rays(
     c, s = jnp.cos(angles), jnp.sin(angles)
     rel = segments - origin
     px, py, qx, qy = rel[:, 0, 0], rel[:, 0, 1], rel[:, 1, 0], rel[:, 1, 1]
-    cpq = px * qy - py * qx
-    through = jnp.abs(cpq) <= _COLLINEAR_EPS * (px * px + py * py + qx * qx + qy * qy)
-    # On the segment: its line passes through the origin and P, Q lie on either side of it.
-    touching = jnp.any(mask & through & (px * qx + py * qy <= 0))
-    inv_cpq = jnp.where(mask & ~through, 1.0 / jnp.where(through, 1.0, cpq), 0.0)
+    on_segment, inv_cpq = _edge_terms(px, py, qx, qy, mask)
+    touching = jnp.any(on_segment)
 
     def body(best, seg):
         x0, y0, x1, y1, inv = seg
@@ -171,7 +170,83 @@ def cast_rays(
         return jnp.maximum(best, jnp.where(w0 * w1 <= 0, (w1 - w0) * inv, 0.0)), None
 
     best, _ = jax.lax.scan(body, jnp.zeros_like(c), (px, py, qx, qy, inv_cpq), unroll=unroll)
-    # Compare in inverse space so that a miss returns max_range exactly, never 1/(1/max_range).
+    return _distances(best, touching, max_range)
+
+
+def cast_rays_rings(
+    origin: jax.Array,
+    angles: jax.Array,
+    rings: jax.Array,
+    num_vertices: jax.Array,
+    max_range: float | jax.Array,
+    num_rings: jax.Array | None = None,
+) -> jax.Array:
+    """`cast_rays` on closed polygon rings: the same distances in about half the work.
+
+    origin (2,), angles (N,), rings (R, V, 2) padded polygons (this module's convention; winding
+    either way), num_vertices (R,) int (0: the ring is absent), max_range (), num_rings () int or
+    None -> (N,) in [0, max_range].
+
+    Equal to `cast_rays` on the rings' edges (`polygon_edges`): every (ray, edge) term is the same
+    arithmetic and the nearest hit is a max, which does not round (the compiler may still contract
+    a product into a multiply-add differently in the two loops: a few float32 ulps at most; the
+    environment's v0 digests are unchanged, tests/test_worlds.py). It is faster for two
+    reasons. Consecutive edges of a ring share a vertex, so the side of the ray each vertex lies on,
+    `w(X)`, is computed once per vertex instead of twice. And only the first `num_rings` rings are
+    visited (the rest must be absent): a loop whose length is a traced value, so under `vmap` it
+    runs to the batch's largest count, which for a map with fewer obstacles than slots skips the
+    empty slots (the environment's obstacles fill the first slots).
+    """
+    count = rings.shape[0] if num_rings is None else jnp.minimum(num_rings, rings.shape[0])
+    return _cast_rings(origin, angles, rings, num_vertices, max_range, count)
+
+
+@jax.custom_jvp
+def _cast_rings(origin, angles, rings, num_vertices, max_range, count):
+    c, s = jnp.cos(angles), jnp.sin(angles)
+    rel = rings - origin
+    nxt = jnp.roll(rel, -1, axis=1)
+    px, py, qx, qy = rel[..., 0], rel[..., 1], nxt[..., 0], nxt[..., 1]
+    mask = jnp.arange(rings.shape[1]) < num_vertices[:, None]
+    on_segment, inv_cpq = _edge_terms(px, py, qx, qy, mask)
+    V = rings.shape[1]
+
+    def ring(i, best):
+        x, y, inv = px[i], py[i], inv_cpq[i]
+        w = [c * y[v] - s * x[v] for v in range(V)]
+        for v in range(V):
+            w0, w1 = w[v], w[(v + 1) % V]
+            best = jnp.maximum(best, jnp.where(w0 * w1 <= 0, (w1 - w0) * inv[v], 0.0))
+        return best
+
+    best = jax.lax.fori_loop(0, count, ring, varying_like(jnp.zeros_like(c), c, inv_cpq))
+    return _distances(best, jnp.any(on_segment), max_range)
+
+
+@_cast_rings.defjvp
+def _cast_rings_jvp(primals, tangents):
+    # A loop of traced length has no reverse mode; the derivative is that of the same loop over
+    # every ring (a scan: absent rings add nothing), so gradients flow as through `cast_rays`.
+    origin, angles, rings, num_vertices, max_range, _ = primals
+    full = lambda o, a, r, m: _cast_rings.fun(o, a, r, num_vertices, m, rings.shape[0])
+    t_origin, t_angles, t_rings, _, t_range, _ = tangents
+    _, t_out = jax.jvp(full, (origin, angles, rings, max_range), (t_origin, t_angles, t_rings, t_range))
+    return _cast_rings(*primals), t_out
+
+
+def _edge_terms(px, py, qx, qy, mask):
+    """Per-edge terms of the casters, for edges P -> Q relative to the ray origin (any shape) ->
+    on_segment (the origin lies on the edge), 1/cross(P, Q) (0 where masked or the edge's line
+    passes through the origin, so that such an edge is never hit)."""
+    cpq = px * qy - py * qx
+    through = jnp.abs(cpq) <= _COLLINEAR_EPS * (px * px + py * py + qx * qx + qy * qy)
+    on_segment = mask & through & (px * qx + py * qy <= 0)
+    return on_segment, jnp.where(mask & ~through, 1.0 / jnp.where(through, 1.0, cpq), 0.0)
+
+
+def _distances(best, touching, max_range):
+    """Largest inverse distance per ray -> distance. The comparison stays in inverse space so that
+    a miss returns max_range exactly, never 1/(1/max_range)."""
     in_range = best * max_range > 1.0
     dist = jnp.where(in_range, 1.0 / jnp.where(in_range, best, 1.0), max_range)
     return jnp.where(touching, 0.0, jnp.minimum(dist, max_range))
@@ -200,10 +275,7 @@ def nearest_segment(
     c, s = jnp.cos(angles)[:, None], jnp.sin(angles)[:, None]
     rel = segments - origin
     px, py, qx, qy = rel[:, 0, 0], rel[:, 0, 1], rel[:, 1, 0], rel[:, 1, 1]
-    cpq = px * qy - py * qx
-    through = jnp.abs(cpq) <= _COLLINEAR_EPS * (px * px + py * py + qx * qx + qy * qy)
-    on_segment = mask & through & (px * qx + py * qy <= 0)
-    inv_cpq = jnp.where(mask & ~through, 1.0 / jnp.where(through, 1.0, cpq), 0.0)
+    on_segment, inv_cpq = _edge_terms(px, py, qx, qy, mask)
     w0 = c * py - s * px  # (N, E)
     w1 = c * qy - s * qx
     inv = jnp.where(w0 * w1 <= 0, (w1 - w0) * inv_cpq, 0.0)

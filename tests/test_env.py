@@ -290,21 +290,91 @@ def test_spaces_describe_the_data():
     assert a.shape == (env.num_actions,) and bool(env.action_space(params).contains(a))
 
 
-def test_step_batch_equals_vmapped_step(maps):
+def _select_step(key, state, action, params):
+    """Auto-reset written the naive way: reset every environment, then select (gymnax's way)."""
+    k_step, k_reset = jax.random.split(key)
+    obs, st, reward, done, _ = ENV.step_env(k_step, state, action, params)
+    obs_re, st_re = ENV.reset_env(k_reset, params)
+    st = jax.tree.map(lambda re, s: jax.lax.select(done, re, s), st_re, st)
+    return jax.lax.select(done, obs_re, obs), st, reward, done
+
+
+def _assert_same(got, want, exact: bool):
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+        if exact or not jnp.issubdtype(w.dtype, jnp.floating):
+            np.testing.assert_array_equal(g, w)
+        else:  # a reset vmapped over fewer rows reduces in another order: float32 rounding only
+            np.testing.assert_allclose(g, w, atol=2e-5, rtol=0)
+
+
+def test_vmapped_step_equals_resetting_every_environment(maps):
     params, _, st = maps["training"]
     B = 96
     states = jax.tree.map(lambda x: x[:B], st)
     # Many episodes about to time out, so that several reset chunks are needed.
-    states = states.replace(time=jax.random.randint(jax.random.PRNGKey(1), (B,), 298, 300))
+    states = states.replace(time=jax.random.randint(jax.random.PRNGKey(1), (B,), 297, 300))
     keys = jax.random.split(jax.random.PRNGKey(2), B)
     actions = jax.random.uniform(jax.random.PRNGKey(3), (B, 2), minval=-1, maxval=1)
-    want = jax.jit(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
-    got = jax.jit(lambda k, s, a: ENV.step_batch(k, s, a, params, reset_chunk=4))(keys, states, actions)
+    want = jax.jit(jax.vmap(_select_step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
+    got = jax.jit(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
     assert 8 < int(want[3].sum()) < B
-    # Same programs up to XLA's fusion choices: equal to float rounding, discrete fields exactly.
-    jax.tree.map(lambda w, g: np.testing.assert_allclose(g, w, atol=2e-5), want, got)
-    np.testing.assert_array_equal(got[1].num_vertices, want[1].num_vertices)
-    np.testing.assert_array_equal(got[1].time, want[1].time)
+    _assert_same(got[:4], want, exact=False)
+    np.testing.assert_allclose(got[4]["obs"], jax.vmap(ENV.step_env, in_axes=(0, 0, 0, None))(
+        jax.vmap(jax.random.split)(keys)[:, 0], states, actions, params)[0], atol=1e-5)
+    # With one chunk as large as the batch the reset runs on the same rows' shapes: bit for bit.
+    from jaxnav import autoreset
+
+    def one_chunk(key, state, action, params):
+        k_step, k_reset = jax.random.split(key)
+        obs, st, reward, done, _ = ENV.step_env(k_step, state, action, params)
+        return (*autoreset.where_done(ENV.reset_env, done, k_reset, obs, st, params, chunk=B), reward, done)
+
+    _assert_same(jax.jit(jax.vmap(one_chunk, in_axes=(0, 0, 0, None)))(keys, states, actions, params), want, exact=True)
+    # Unbatched (a cond), on a finished and an unfinished environment.
+    for i in [int(np.argmax(want[3])), int(np.argmin(want[3]))]:
+        one = lambda x: x[i]
+        args = keys[i], jax.tree.map(one, states), actions[i], params
+        _assert_same(jax.jit(ENV.step)(*args)[:4], jax.jit(_select_step)(*args), exact=True)
+
+
+def test_nested_vmap_over_scenarios_and_environments_inside_scan_equals_selecting():
+    names = list(jaxnav.SCENARIOS)[:3]
+    params = jaxnav.stack_params([jaxnav.make(n)[1].replace(max_steps_in_episode=6) for n in names])
+    n = 16
+    _, st = jax.vmap(jax.vmap(ENV.reset, in_axes=(0, None)), in_axes=(0, 0))(
+        jax.random.split(jax.random.PRNGKey(0), (3, n)), params)
+
+    def run(step):
+        batched = jax.vmap(jax.vmap(step, in_axes=(0, 0, 0, None)), in_axes=(0, 0, 0, 0))
+
+        def body(st, k):
+            ka, ks = jax.random.split(k)
+            a = jax.random.uniform(ka, (3, n, 2), minval=-1, maxval=1)
+            out = batched(jax.random.split(ks, (3, n)), st, a, params)
+            return out[1], (out[0], out[2], out[3], out[1].pos)
+
+        return jax.jit(lambda k: jax.lax.scan(body, st, jax.random.split(k, 14)))(jax.random.PRNGKey(4))
+
+    got, want = run(lambda *a: ENV.step(*a)[:4]), run(_select_step)
+    assert int(want[1][2].sum()) > 3 * n  # every environment timed out at least once
+    _assert_same(got, want, exact=False)
+
+
+def test_gradient_flows_through_the_kept_branch_only(maps):
+    params, _, st = maps["training"]
+    B = 32
+    states = jax.tree.map(lambda x: x[:B], st).replace(time=jnp.full((B,), 298).at[::2].set(299))
+    keys = jax.random.split(jax.random.PRNGKey(2), B)
+    actions = jax.random.uniform(jax.random.PRNGKey(3), (B, 2), minval=-1, maxval=1)
+
+    def loss(step, a):
+        obs, st = jax.vmap(step, in_axes=(0, 0, 0, None))(keys, states, a, params)[:2]
+        return obs.sum() + st.pos.sum()
+
+    got = jax.grad(lambda a: loss(ENV.step, a))(actions)
+    want = jax.grad(lambda a: loss(_select_step, a))(actions)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    assert np.all(np.asarray(got)[::2] == 0) and np.any(np.asarray(got)[1::2] != 0)
 
 
 def test_is_terminal_discount_and_state_space_agree_with_the_step():

@@ -199,3 +199,71 @@ def test_nearest_segment_degenerate_cases():
     np.testing.assert_array_equal(nearest(jnp.zeros(2), jnp.array([0.0]), segs, jnp.array([1, 1, 1, 0], bool), R), [1])
     np.testing.assert_array_equal(nearest(jnp.zeros(2), jnp.array([0.0]), segs, on, 1.5), [-1])
     np.testing.assert_array_equal(nearest(jnp.array([3.0, 1.0]), jnp.linspace(-np.pi, np.pi, 5), segs, on, R), [2] * 5)
+
+
+cast_rings = jax.jit(geometry.cast_rays_rings)
+
+
+def _ring_scene(rng, R: int, V: int):
+    """R random star polygons padded to V vertices, about a third absent -> rings, num_vertices."""
+    keys = jax.random.split(jax.random.PRNGKey(int(rng.integers(1 << 30))), R)
+    n = rng.integers(3, V + 1, R)
+    shapes = jax.vmap(lambda k, a, m: geometry.star_polygon(k, a, m, V, 0.6, 0.8, 0.15, 2.0))(
+        keys, jnp.asarray(rng.uniform(0.5, 4.0, R), jnp.float32), jnp.asarray(n))
+    rings = np.asarray(shapes) + rng.uniform(0, 10, (R, 1, 2)).astype(np.float32)
+    return rings, np.where(rng.random(R) < 0.7, n, 0).astype(np.int32)
+
+
+def _ring_edges(rings, num_vertices):
+    segs, mask = jax.vmap(geometry.polygon_edges)(jnp.asarray(rings), jnp.asarray(num_vertices))
+    return segs.reshape(-1, 2, 2), mask.reshape(-1)
+
+
+def test_cast_rays_rings_equals_cast_rays_on_the_ring_edges():
+    rng = np.random.default_rng(3)
+    checked = exact = 0
+    for scene in range(60):
+        V = int(rng.choice([4, 10, 16]))
+        rings, nv = _ring_scene(rng, int(rng.integers(1, 10)), V)
+        origin = rng.uniform(0, 10, 2).astype(np.float32)
+        angles = rng.uniform(-np.pi, np.pi, 90).astype(np.float32)
+        segs, mask = _ring_edges(rings, nv)
+        got = np.asarray(cast_rings(origin, angles, rings, nv, R))
+        # The same arithmetic per (ray, edge); the compiler may contract a product into a
+        # multiply-add differently in the two loops, so equal to a few float32 ulps.
+        same = np.asarray(cast(origin, angles, segs, mask, R))
+        np.testing.assert_allclose(got, same, rtol=2e-6, atol=0, err_msg=f"scene {scene}")
+        exact += np.sum(got == same)
+        want = cast_rays_ref(origin, angles, np.asarray(segs), np.asarray(mask), R)
+        ok = grazing_margin(origin, angles, np.asarray(segs), np.asarray(mask)) > 1e-5
+        np.testing.assert_allclose(got[ok], want[ok], atol=1e-4, rtol=0)
+        checked += ok.sum()
+    assert checked > 4000 and exact > 0.95 * 60 * 90
+
+
+def test_cast_rays_rings_visits_only_the_first_num_rings_also_batched():
+    rng = np.random.default_rng(4)
+    rings, nv = _ring_scene(rng, 8, 10)
+    nv[:] = 6
+    angles = jnp.linspace(-np.pi, np.pi, 64)
+    origin = np.array([5.0, 5.0], np.float32)
+    full = [np.asarray(cast_rings(origin, angles, rings, np.where(np.arange(8) < k, nv, 0), R)) for k in range(9)]
+    assert len({f.tobytes() for f in full}) > 3  # the count matters on this scene
+    for k in range(9):  # rings past the count are never read, whatever they hold
+        np.testing.assert_array_equal(cast_rings(origin, angles, rings, nv, R, k), full[k])
+    counts = jnp.array([0, 3, 8, 5])  # a traced, batched count: the loop runs to the largest
+    got = jax.jit(jax.vmap(geometry.cast_rays_rings, in_axes=(None, None, None, None, None, 0)))(
+        origin, angles, rings, nv, R, counts)
+    np.testing.assert_array_equal(got, np.stack([full[int(k)] for k in counts]))
+
+
+def test_cast_rays_rings_degenerate_cases():
+    ring, nv = SQUARE[None], np.array([4], np.int32)
+    for origin in ([3.0, 1.0], [2.0, 0.0], [4.0, 1.0]):  # on an edge or a vertex: 0
+        np.testing.assert_array_equal(cast_rings(jnp.array(origin), jnp.linspace(-np.pi, np.pi, 11), ring, nv, R), np.zeros(11))
+    np.testing.assert_allclose(cast_rings(jnp.array([1.0, -2.0]), jnp.array([np.pi / 4]), ring, nv, R), [np.sqrt(2.0)], atol=1e-6)
+    np.testing.assert_allclose(cast_rings(jnp.array([0.0, 1.0]), jnp.array([0.0]), ring, nv, R), [2.0], atol=1e-6)
+    padded = np.concatenate([SQUARE, np.repeat(SQUARE[:1], 6, 0)])[None]  # padding repeats vertex 0
+    np.testing.assert_array_equal(cast_rings(jnp.zeros(2), jnp.linspace(-1, 1, 9), padded, nv, R),
+                                  cast_rings(jnp.zeros(2), jnp.linspace(-1, 1, 9), ring, nv, R))
+    np.testing.assert_array_equal(cast_rings(jnp.zeros(2), jnp.array([0.0]), ring, np.array([0], np.int32), R), [R])
