@@ -32,6 +32,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jaxnav.agents import ALGORITHMS  # noqa: E402
 from jaxnav.evaluation import METRICS, across_seeds  # noqa: E402
+from jaxnav.scenarios import full_name, split_name  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
 PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}
@@ -149,6 +150,10 @@ def main() -> None:
             if (report["episodes"], report["seed"]) != (first["episodes"], first["seed"]):
                 raise SystemExit(f"--eval: {path} has {report['episodes']} episodes of evaluation seed "
                                  f"{report['seed']}, {args.eval[0]} has {first['episodes']} of seed {first['seed']}")
+        if len({any(split_name(e)[1] for e in r["results"]) for _, r in reports}) > 1:
+            # Mixed with versioned files, a report from before world versions names v0 scenarios bare.
+            for _, r in reports:
+                r["results"] = {full_name(e, "v0"): v for e, v in r["results"].items()}
         envs = list(dict.fromkeys(e for _, r in reports for e in r["results"]))
         columns = {}  # label -> (algorithm, per-scenario results, latency or None)
         for path, report in reports:

@@ -116,3 +116,20 @@ def test_several_eval_files_side_by_side(tmp_path):
     out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "report_tables.py"), "--eval", main, other],
                          capture_output=True, text=True)
     assert out.returncode != 0 and "60 episodes" in out.stderr
+
+
+def test_a_report_from_before_world_versions_lines_up_with_a_versioned_one(tmp_path):
+    def write(folder, algo, names):
+        summary = {m: across_seeds(0.5 + np.arange(3) / 100) for m in METRICS}
+        (tmp_path / folder).mkdir()
+        path = tmp_path / folder / "eval.json"
+        path.write_text(json.dumps({"episodes": 30, "seed": 0, "results": {n: {algo: {"summary": summary}} for n in names}}))
+        return str(path)
+
+    old = write("old", "tao_td3", ["static1", "training"])  # bare names: v0, written before versions
+    new = write("new", "td3", ["static1-v0", "training-v0"])
+    text = _run("--eval", old, new)
+    for name in ["static1-v0", "training-v0"]:
+        assert "–" not in _row(text, "goal_rate", name)  # both columns filled on the same rows
+    assert "| static1 |" not in text
+    assert "| static1 |" in _run("--eval", old)  # alone, a report keeps its own names
