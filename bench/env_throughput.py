@@ -191,7 +191,9 @@ def main() -> None:
         for name in args.scenarios:
             params = jaxnav.make(name)[1]
             key = jax.random.PRNGKey(0)
-            sps = {w: n * args.steps / median_time(p, key, params, repeats=args.repeats) for w, p in progs.items()}
+            # Above 1,024 envs the naive select (every env resets every step) only costs minutes.
+            sps = {w: n * args.steps / median_time(p, key, params, repeats=args.repeats) if w != "select" or n <= 1024
+                   else float("nan") for w, p in progs.items()}
             results[(name, n)] = sps["vmap(step)"]
             line = f"{name:>9} {n:>5} " + " ".join(f"{sps[w]:>13,.0f}" for w in ways)
             line += f" {n / median_time(resets, key, params, repeats=args.repeats):>10,.0f}"
