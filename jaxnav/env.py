@@ -343,13 +343,13 @@ class NavEnv:
         return self._to_frame(segs, state), mask, self._rel_angles(params)
 
     def sensor_rings(self, state: EnvState, params: EnvParams):
-        """What the rangefinder sees as closed rings in the UAV's frame -> rings (1 + M, V, 2),
+        """What the rangefinder sees as closed rings in the UAV's frame -> rings (1 + M, max(V, 4), 2),
         num_vertices (1 + M,) (0 for an absent obstacle), rings to visit (): the map walls first
         (4 corners, padded), then the obstacle slots; the count stops after the last active slot."""
-        L, V = params.map_size, self.max_vertices
-        corners = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L
-        walls = jnp.concatenate([corners, jnp.broadcast_to(corners[:1], (V - 4, 2))]) if V > 4 else corners
-        rings = jnp.concatenate([walls[None], state.centres[:, None, :] + state.shapes])
+        L, W = params.map_size, max(self.max_vertices, 4)  # ring width: padding repeats vertex 0
+        pad = lambda ring: jnp.concatenate([ring, jnp.broadcast_to(ring[..., :1, :], ring.shape[:-2] + (W - ring.shape[-2], 2))], -2)
+        walls = pad(jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L)
+        rings = jnp.concatenate([walls[None], pad(state.centres[:, None, :] + state.shapes)])
         num_vertices = jnp.concatenate([jnp.array([4], jnp.int32), jnp.where(state.active, state.num_vertices, 0)])
         slot = jnp.arange(1, self.max_obstacles + 1)
         return self._to_frame(rings, state), num_vertices, 1 + jnp.max(jnp.where(state.active, slot, 0))

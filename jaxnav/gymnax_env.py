@@ -6,8 +6,10 @@ contract: `step` returns `(obs, state, reward, terminated, truncated, info)` wit
 `info["final_observation"]` (the pre-reset observation), `step_env` returns `terminated` in place
 of `done`, and truncation is the environment's `is_truncated(state, params)`. `GymnaxNavEnv` is
 a subclass of gymnax's `Environment` around a `NavEnv`: it implements `step_env`, `reset_env`,
-`is_truncated` and the optional methods, and inherits gymnax's own `step` and `reset`, so
-gymnax's wrappers and trainers see exactly gymnax's contract:
+`is_truncated` and the optional methods, and inherits gymnax's own `reset`, so gymnax's wrappers
+and trainers see exactly gymnax's contract. Its `step` is gymnax's, output for output, except
+that the auto-reset is `jaxnav.autoreset.where_done`: under `vmap` only the environments that
+finished sample a new map, where gymnax's base `step` resets every one and selects (tested equal):
 
     import gymnax, jaxnav                      # importing jaxnav registers JaxNav-<scenario>-v<N>
     env, params = gymnax.make("JaxNav-training-v1")
@@ -21,12 +23,13 @@ set here, while the native `info["truncated"]` is then False.
 """
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
 from gymnax.environments import environment, spaces
 
-from jaxnav import scenarios
+from jaxnav import autoreset, scenarios
 from jaxnav.env import EnvParams, EnvState, NavEnv
 
 
@@ -81,6 +84,18 @@ class GymnaxNavEnv(environment.Environment):
 
     def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
         return self.nav.reset_env(key, params)
+
+    @functools.partial(jax.jit, static_argnames=("self",))
+    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams | None = None):
+        """gymnax 1.0's `Environment.step` (its six outputs and info keys) with the auto-reset
+        that resets only the finished environments under vmap."""
+        params = self.default_params if params is None else params
+        key_step, key_reset = jax.random.split(key)
+        obs_st, state_st, reward, terminated, info = self.step_env(key_step, state, action, params)
+        truncated = self.is_truncated(state_st, params)
+        obs, state = autoreset.where_done(self.reset_env, terminated | truncated, key_reset, obs_st, state_st, params)
+        info = {**info, "terminated": terminated, "truncated": truncated, "final_observation": obs_st}
+        return obs, state, reward, terminated, truncated, info
 
     def is_truncated(self, state: EnvState, params: EnvParams) -> jax.Array:
         """The time limit reached (gymnax's meaning; also on a terminal last step)."""

@@ -213,6 +213,19 @@ def test_sensor_matches_user_ray_casting_on_obstacle_segments(maps):
     assert np.all(np.asarray(scans).min(1) < params.max_range)  # walls are seen
 
 
+def test_sensor_with_a_vertex_cap_below_the_walls_four():
+    env = NavEnv(max_vertices=3, world="v0")
+    params = env.default_params.replace(min_vertices=3, max_vertices=3, sensor_noise=0.0)
+    _, st = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), 8), params)
+    scans = jax.vmap(env.scan, in_axes=(None, 0, None))(jax.random.PRNGKey(0), st, params)
+
+    def user(s):
+        segs, mask = env.obstacle_segments(s, params)
+        return geometry.cast_rays(s.pos, env.beam_angles(s, params), segs, mask, params.max_range)
+
+    np.testing.assert_allclose(scans, jax.vmap(user)(st), atol=1e-4)
+
+
 def test_sensor_noise_only_on_hits_and_zero_turns_it_off(maps):
     params, _, st = maps["training"]
     states = jax.tree.map(lambda x: x[:64], st)

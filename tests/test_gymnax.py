@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -110,3 +111,18 @@ def test_jaxnav_imports_and_runs_without_gymnax():
                    "import jaxnav\n"
                    "env, params = jaxnav.make('training-v1')\n"
                    "print(env.observation_space(params).shape, params.max_steps_in_episode)") == "(23,) 300"
+
+
+def test_step_equals_gymnax_base_step_which_resets_every_environment():
+    genv, params = gymnax.make("JaxNav-dynamic-v1", max_steps_in_episode=4)
+    n = 24
+    obs, st = jax.vmap(genv.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(3), n), params)
+    keys = jax.random.split(jax.random.PRNGKey(4), n)
+    a = jax.random.uniform(jax.random.PRNGKey(5), (n, 2), minval=-1.0, maxval=1.0)
+    st = st.replace(time=st.time + jnp.arange(n) % 4)  # a quarter of them at the time limit
+    base = lambda k, s, act, p: environment.Environment.step.__wrapped__(genv, k, s, act, p)
+    want = jax.jit(jax.vmap(base, in_axes=(0, 0, 0, None)))(keys, st, a, params)
+    got = jax.jit(jax.vmap(genv.step, in_axes=(0, 0, 0, None)))(keys, st, a, params)
+    assert jax.tree.structure(got) == jax.tree.structure(want) and int((want[3] | want[4]).sum()) >= n // 4
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):  # resets over fewer rows: float rounding
+        np.testing.assert_allclose(g, w, atol=2e-5) if jnp.issubdtype(w.dtype, jnp.floating) else np.testing.assert_array_equal(g, w)
