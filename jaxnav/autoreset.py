@@ -11,8 +11,10 @@ batching rule (`jax.custom_batching.custom_vmap`): under `vmap` it gathers the e
 finished, resets them `chunk` at a time in a `while_loop`, and scatters them back, so the cost
 follows the number of episodes that end. Nested `vmap`s (seeds x environments) fold into one flat
 batch first, so the chunks are shared by the whole grid. The results are those of the naive
-`select`, element for element: the same `reset_fn` runs on the same keys and params, only fewer
-times (tests/test_env.py).
+`select`: the same `reset_fn` runs on the same keys and params, only on fewer rows. Discrete fields
+agree exactly and floats to float32 rounding, because XLA may order a reduction inside the reset
+differently for a different number of rows; with `chunk` equal to the batch it is bit for bit
+(tests/test_env.py).
 
 Reverse-mode autodiff flows through the kept branch (the cotangent of `obs`/`state` is zero where
 an episode was reset); the reset branch gets none, as a fresh episode does not depend on the last.
@@ -43,6 +45,8 @@ def where_done(reset_fn: Callable, done, key, obs, state, params, chunk: int | N
     is); done () bool; key, obs, state, params: one environment's (params may hold Python
     scalars). `chunk` (static) overrides the resets per iteration under vmap (default: a
     `CHUNK_FRACTION` of the flat batch). -> obs, state."""
+    if chunk is not None and (not isinstance(chunk, int) or chunk < 1):
+        raise ValueError(f"chunk must be an integer >= 1 (resets per iteration) or None, got {chunk!r}")
     leaves, tree = jax.tree.flatten(params)
     return _single(reset_fn, chunk, tree)(done, key, obs, state, [jnp.asarray(p) for p in leaves])
 

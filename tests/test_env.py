@@ -350,6 +350,16 @@ def test_vmapped_step_equals_resetting_every_environment(maps):
         _assert_same(jax.jit(ENV.step)(*args)[:4], jax.jit(_select_step)(*args), exact=True)
 
 
+def test_where_done_rejects_a_bad_chunk():
+    from jaxnav import autoreset
+
+    env, params = jaxnav.make("training")
+    obs, st = env.reset(jax.random.PRNGKey(0), params)
+    for chunk in [0, -2, 2.5]:
+        with pytest.raises(ValueError, match="chunk must be an integer >= 1"):
+            autoreset.where_done(env.reset_env, jnp.bool_(True), jax.random.PRNGKey(1), obs, st, params, chunk=chunk)
+
+
 def test_nested_vmap_over_scenarios_and_environments_inside_scan_equals_selecting():
     names = list(jaxnav.SCENARIOS)[:3]
     params = jaxnav.stack_params([jaxnav.make(n)[1].replace(max_steps_in_episode=6) for n in names])
