@@ -27,7 +27,7 @@ assert len(leaf.sharding.device_set) == 2, leaf.sharding
 
 # Evaluation shards the seeds the same way and gives the one-device metrics.
 import jaxnav  # noqa: E402
-from jaxnav import agents, evaluation  # noqa: E402
+from jaxnav import evaluation  # noqa: E402
 
 hp = config.hparams()
 stacked = jax.vmap(lambda p: evaluation.policy_params(p, hp))(sharded.agent.params)

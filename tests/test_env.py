@@ -6,7 +6,7 @@ import pytest
 
 import jaxnav
 from jaxnav import geometry
-from jaxnav.env import EnvParams, EnvState, NavEnv
+from jaxnav.env import EnvState, NavEnv
 from reference import point_in_polygon_ref, point_segment_distance_ref, polygon_area_ref
 
 ENV = NavEnv()

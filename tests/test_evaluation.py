@@ -1,7 +1,6 @@
 """Monte Carlo evaluation: shared keys, scripted outcomes, agreement with a plain loop, eval.py errors."""
 import json
 import math
-import os
 
 import jax
 import jax.numpy as jnp
