@@ -48,8 +48,9 @@ def visible_slots(env: NavEnv, state: EnvState, params: EnvParams, edges=None) -
     """Which obstacle slots the rangefinder sees in `state` -> (M + 1,) bool; the last entry: any wall.
 
     Slot j is visible when it is the first hit, within `max_range`, of at least one beam of the
-    noiseless scan (`geometry.nearest_segment` on `NavEnv.beam_frame`, the arrays `NavEnv.scan`
-    casts: the same hit/miss decision per beam). Noise does not change which beams hit."""
+    noiseless scan (`geometry.nearest_segment` on `NavEnv.beam_frame`: the edges `NavEnv.scan`
+    casts as rings, with `cast_rays`' arithmetic, so the same hit/miss decision per beam up to
+    float32 rounding at exactly the range limit). Noise does not change which beams hit."""
     local, mask, rel_angles = env.beam_frame(state, params, edges)
     idx = geometry.nearest_segment(jnp.zeros(2), rel_angles, local, mask, params.max_range)
     M, V = env.max_obstacles, env.max_vertices
