@@ -117,12 +117,12 @@ def cast_seconds(env, n: int, repeats: int) -> dict:
     rings, num_vertices, count = jax.vmap(env.sensor_rings, in_axes=(0, None))(states, params)
     o, R = jnp.zeros(2), params.max_range
     ways = {
-        "broadcast": (lambda s, m, r, v, c: broadcast_cast_rays(o, angles[0], s, m, R), "segments"),
-        "cast_rays": (lambda s, m, r, v, c: geometry.cast_rays(o, angles[0], s, m, R), "segments"),
-        "cast_rays_rings": (lambda s, m, r, v, c: geometry.cast_rays_rings(o, angles[0], r, v, R, c), "rings"),
+        "broadcast": lambda s, m, r, v, c: broadcast_cast_rays(o, angles[0], s, m, R),
+        "cast_rays": lambda s, m, r, v, c: geometry.cast_rays(o, angles[0], s, m, R),
+        "cast_rays_rings": lambda s, m, r, v, c: geometry.cast_rays_rings(o, angles[0], r, v, R, c),
     }
     out = {}
-    for name, (fn, _) in ways.items():
+    for name, fn in ways.items():
         f = jax.jit(lambda *a: jax.vmap(fn)(*a).sum())
         out[name] = median_time(f, local, mask, rings, num_vertices, count, repeats=repeats)
     out["edges"] = (local.shape[1], int(mask.sum(1).max()), int(count.max()) * rings.shape[2])

@@ -308,10 +308,10 @@ class NavEnv:
         swept = jnp.any(crossed.reshape(state.centres.shape[0], -1), axis=1)
         return touch | swept, wall
 
-    def _collides(self, prev_pos, state: EnvState, params: EnvParams, edges=None) -> jax.Array:
+    def _collides(self, prev_pos, state: EnvState, params: EnvParams) -> jax.Array:
         """Disk out of the map, disk touching an obstacle, inside one, or the step's segment
         crossing an edge: any of `contacts`."""
-        obstacles, wall = self.contacts(prev_pos, state, params, edges)
+        obstacles, wall = self.contacts(prev_pos, state, params)
         return jnp.any(obstacles) | wall
 
     # ----------------------------------------------------------------- sensing

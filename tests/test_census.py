@@ -34,7 +34,7 @@ def test_contacts_name_the_slot_that_was_hit():
     base = empty_state(params, [1.0, 1.0], 0.0, [9.0, 1.0], obstacles)
     base = base.replace(active=base.active.at[3].set(False))  # slot 3 exists in the arrays only
     contacts = jax.jit(lambda prev, pos: ENV.contacts(prev, base.replace(pos=pos), params))
-    collides = jax.jit(lambda prev, pos: ENV._collides(prev, base.replace(pos=pos), params, ENV.obstacle_segments(base.replace(pos=pos), params)))
+    collides = jax.jit(lambda prev, pos: ENV._collides(prev, base.replace(pos=pos), params))
     cases = [  # prev, pos -> slots hit, wall
         ([6.6, 5.0], [6.85, 5.0], [0], False),  # disk 0.15 from slot 0's face
         ([2.4, 2.9], [2.5, 0.8], [1], False),  # inside slot 1
