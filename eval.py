@@ -18,7 +18,7 @@ import time
 import jax
 
 import jaxnav
-from jaxnav import agents, evaluation, levels, scenarios, training
+from jaxnav import agents, distributed, evaluation, levels, scenarios, training
 
 training.use_every_core()  # before any jax computation
 
@@ -26,24 +26,33 @@ DEFAULT_POLICIES = os.path.join("results", "policies")
 
 
 def find_policies(root: str, algos: list[str]) -> dict[str, str]:
-    """algo -> policy folder. `root` may be a policy folder, a run folder (root/policy) or a folder
-    of either, one per algorithm (root/ALGO or root/ALGO/policy)."""
-    def policy_dir(path):
+    """name -> policy folder, the name being the algorithm, or for each configuration of a sweep
+    `ALGO LABEL` (e.g. `td3 actor_lr=0.0001`). `root` may be a policy folder, a run folder
+    (root/policy), a sweep's policy folder (with sweep.json) or a folder of those, one per
+    algorithm (root/ALGO or root/ALGO/policy)."""
+    def policies_in(path) -> dict[str, str]:
         for cand in (path, os.path.join(path, "policy")):
             if os.path.exists(os.path.join(cand, "policy.json")):
-                return cand
-        return None
+                with open(os.path.join(cand, "policy.json")) as f:
+                    return {json.load(f)["algorithm"]: cand}
+            if os.path.exists(os.path.join(cand, "sweep.json")):
+                with open(os.path.join(cand, "sweep.json")) as f:
+                    sweep = json.load(f)
+                return {f"{sweep['algorithm']} {c['label']}": os.path.join(cand, c["label"]) for c in sweep["configs"]}
+        return {}
 
-    single = policy_dir(root)
+    single = policies_in(root)
     if single:
-        with open(os.path.join(single, "policy.json")) as f:
-            return {json.load(f)["algorithm"]: single}
+        return single
     found = {}
     for algo in algos:
-        path = policy_dir(os.path.join(root, algo))
-        if path:
-            found[algo] = path
+        found.update(policies_in(os.path.join(root, algo)))
     return found
+
+
+def algorithm_of(name: str) -> str:
+    """The algorithm of a `find_policies` name."""
+    return name.split(" ", 1)[0]
 
 
 def check_request(env_names: list[str], algos: list[str], policies: str) -> dict[str, str]:
@@ -57,7 +66,7 @@ def check_request(env_names: list[str], algos: list[str], policies: str) -> dict
         raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
     if not os.path.isdir(policies):
         raise FileNotFoundError(f"no policy folder {policies!r}")
-    return {a: d for a, d in find_policies(policies, algos).items() if a in algos}
+    return {a: d for a, d in find_policies(policies, algos).items() if algorithm_of(a) in algos}
 
 
 def _nan_to_none(x):
@@ -87,11 +96,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="level files (scripts/save_levels.py): evaluate on their maps, each file's scenario, "
                         "instead of --env; step noise still from --seed")
     p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS), help="algorithms to evaluate")
-    p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder, or folder of them per algorithm")
+    p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder (of a sweep: each "
+                   "configuration, named ALGO LABEL), or folder of them per algorithm")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
     p.add_argument("--out", default=os.path.join("results", "eval"), help="output folder")
     p.add_argument("--latency", action="store_true", help="also time one action, batch 1 and batch 1024")
+    distributed.add_arguments(p)
     args = p.parse_args(argv)
+    try:
+        distributed.initialize_from(args)
+    except (ValueError, ConnectionError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return distributed.exit_code(2)
+    if not distributed.is_main():  # every process evaluates its seeds; process 0 reports
+        sys.stdout = open(os.devnull, "w")
 
     level_sets = {}  # scenario -> (path, levels)
     try:
@@ -118,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"no trained policies for {', '.join(args.algos)} in {args.policies!r}. Train them with "
                 "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
                 "or copy each run's policy/ folder to results/policies/<algo>/")
-        missing = [a for a in args.algos if a not in found]
+        missing = [a for a in args.algos if a not in {algorithm_of(n) for n in found}]
         if missing:
             print(f"note: no policies for {', '.join(missing)} in {args.policies!r} (train them with "
                   f"`python train.py --algo {missing[0]} --seeds 10`); evaluating {', '.join(found)}", file=sys.stderr)
@@ -126,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         targets = {a: evaluation.scenarios_for(args.env, meta) for a, (_, _, meta) in loaded.items()}
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
+        return distributed.exit_code(2)
 
     report = {"episodes": args.episodes, "seed": args.seed, "policies": found, "results": {}}
     if level_sets:
@@ -134,7 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for algo, (_, _, meta) in loaded.items():
         print(f"{algo}: trained on world {evaluation.policy_world(meta)}; evaluated on {', '.join(targets[algo])}")
-    print(f"{'env':>12} {'algo':>8} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
+    width = max(8, *(len(a) for a in loaded))
+    swept = any(" " in a for a in loaded)
+    print(f"{'env':>12} {'algo':>{width}} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
     for name in dict.fromkeys(n for names in targets.values() for n in names):
         env, env_params = jaxnav.make(name)
         lv = level_sets[name][1] if name in level_sets else None
@@ -150,9 +170,11 @@ def main(argv: list[str] | None = None) -> int:
                 "per_seed": {m: per_seed[m].tolist() for m in evaluation.METRICS},
                 "summary": summary, "seconds": time.time() - t0}
             for s in range(len(per_seed["goal_rate"])):
-                rows.append({"env": name, "algo": algo, "seed": s, **{m: float(per_seed[m][s]) for m in evaluation.METRICS}})
+                config = {"config": algo.partition(" ")[2]} if swept else {}
+                rows.append({"env": name, "algo": algorithm_of(algo), **config, "seed": s,
+                             **{m: float(per_seed[m][s]) for m in evaluation.METRICS}})
             cells = " ".join(f"{summary[m]['mean']:>9.3f} ±{summary[m]['ci95']:>7.3f}" for m in evaluation.METRICS)
-            print(f"{name:>12} {algo:>8} {summary['goal_rate']['n']:>5} {cells}", flush=True)
+            print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells}", flush=True)
     if args.latency:
         report["latency_ms"] = {}
         for algo, (hp, params, _) in loaded.items():
@@ -160,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
             lat = {b: 1e3 * evaluation.action_latency(hp, one, b) for b in (1, 1024)}
             report["latency_ms"][algo] = {"batch1": lat[1], "batch1024_per_action": lat[1024] / 1024}
             print(f"latency {algo:>8}: {lat[1]:.3f} ms per action at batch 1, {lat[1024] / 1024 * 1e3:.2f} µs per action at batch 1024")
+    if not distributed.is_main():
+        return 0
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "eval.json"), "w") as f:
         json.dump(_nan_to_none(report), f, indent=2)  # strict JSON: a metric with no successes is null

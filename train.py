@@ -1,6 +1,8 @@
 """Train TAO-TD3, TD3 or SAC, all seeds at once:  python train.py --seeds 10
 
 Every hyperparameter is a flag with the paper's value as its default (see --help).
+A sweep trains a grid of continuous settings times the seeds in one program:
+    python train.py --algo td3 --seeds 2 --sweep actor_lr=1e-4,3e-4 critic_lr=1e-4,3e-4
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import os
 import sys
 import time
 
-from jaxnav import agents, training
+from jaxnav import agents, distributed, training
 from jaxnav.experiment import RunConfig, run
 
 training.use_every_core()  # before any jax computation
@@ -25,6 +27,23 @@ def _parse_tuple(text: str) -> tuple[int, ...]:
     return tuple(int(x) for x in text.replace(",", " ").split())
 
 
+def _parse_sweep(items: list[str] | None) -> dict:
+    """['actor_lr=1e-4,3e-4', ...] -> {'actor_lr': [0.0001, 0.0003], ...}"""
+    sweep = {}
+    for item in items or []:
+        name, sep, values = item.partition("=")
+        name = name.strip().replace("-", "_")
+        if not sep or not name or not values.strip():
+            raise ValueError(f"--sweep {item!r}: expected NAME=VALUE,VALUE,... (e.g. actor_lr=1e-4,3e-4)")
+        if name in sweep:
+            raise ValueError(f"--sweep names {name} twice")
+        try:
+            sweep[name] = [float(v) for v in values.split(",") if v.strip()]
+        except ValueError:
+            raise ValueError(f"--sweep {item!r}: values must be numbers") from None
+    return sweep
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"], help="algorithm (default: tao_td3; all: the three in turn)")
@@ -37,6 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=int, default=100, help="episodes between evaluations (paper: 100)")
     p.add_argument("--eval-episodes", type=int, default=30, help="maps per evaluation (paper: 30)")
     p.add_argument("--seed", type=int, default=0, help="base PRNG seed; seed i uses fold_in(PRNGKey(SEED), i) (default: 0)")
+    p.add_argument("--sweep", nargs="+", default=None, metavar="NAME=V1,V2",
+                   help="train the grid of these continuous settings x --seeds in one program, e.g. "
+                        f"actor_lr=1e-4,3e-4 critic_lr=1e-4,3e-4 (settings: {', '.join(agents.TUNABLE)}); "
+                        "CSV rows and policy/ folders are keyed by configuration")
+    distributed.add_arguments(p)
     hp = p.add_argument_group("hyperparameters (defaults: the paper's Table III / SPEC §7)")
     for field in dataclasses.fields(agents.HParams):
         if field.name in _SKIP:
@@ -50,6 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        distributed.initialize_from(args)
+    except (ValueError, ConnectionError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return distributed.exit_code(2)
     overrides = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
     algos = list(agents.ALGORITHMS) if args.algo == "all" else [args.algo]
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -61,12 +90,13 @@ def main(argv: list[str] | None = None) -> int:
         try:
             config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
                                eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
-                               hp=overrides)
+                               hp=overrides, sweep=_parse_sweep(args.sweep))
             run(config, out, resume=args.resume)
         except (ValueError, FileNotFoundError, FileExistsError, FloatingPointError) as err:
             print(f"error: {err}", file=sys.stderr)
-            return 2
-        print(f"policies exported to {os.path.join(out, 'policy')}")
+            return distributed.exit_code(2)
+        if distributed.is_main():
+            print(f"policies exported to {os.path.join(out, 'policy')}")
     return 0
 
 

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from jaxnav import agents, scenarios, tao
+from jaxnav import agents, distributed, scenarios, tao
 from jaxnav.env import EnvParams, NavEnv
 from jaxnav.levels import Level, num_levels
 from jaxnav.training import Episode, run_episode, seed_sharding
@@ -254,9 +254,12 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
     elif num_levels(levels) != keys.shape[0]:
         raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
     seeds = jax.tree.leaves(stacked)[0].shape[0]
-    stacked = jax.device_put(stacked, seed_sharding(seeds, devices))
+    sharding = seed_sharding(seeds, devices)
+    stacked = distributed.place(stacked, sharding)
+    # Several processes (jax.distributed): the episodes are the same everywhere, the seeds split.
+    params, keys, levels = distributed.replicate((params, keys, levels), sharding.mesh)
     out = _evaluate(stacked, params, keys, levels, env, hp, slots, keep)
-    return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
+    return {k: np.asarray(v) for k, v in distributed.to_host(out).items()}
 
 
 @functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep"))

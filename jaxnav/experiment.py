@@ -4,11 +4,17 @@
 `config.json`, `metrics.csv` (one row per seed per evaluation), `train_log.csv` (per chunk,
 per seed), `checkpoint/` (orbax, the full vmapped TrainState) and, at the end, `policy/`
 (actor parameters only, what `eval.py` loads).
+
+A sweep (`RunConfig.sweep`, `train.py --sweep actor_lr=1e-4,3e-4`) trains every configuration of
+the grid with every seed in the same program: one row per (configuration, seed), configuration
+major. Its CSV rows carry `config` (the index) and the swept values before `seed`, and `policy/`
+holds one policy folder per configuration, named by its label, listed in `policy/sweep.json`.
 """
 from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 import os
 import shutil
@@ -20,7 +26,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 import jaxnav
-from jaxnav import agents, evaluation, scenarios, training
+from jaxnav import agents, distributed, evaluation, scenarios, training
 
 
 @dataclasses.dataclass
@@ -35,9 +41,21 @@ class RunConfig:
     eval_episodes: int = 30  # random `training` maps per evaluation (paper)
     seed: int = 0  # base seed; seed i uses fold_in(PRNGKey(seed), i)
     hp: dict = dataclasses.field(default_factory=dict)  # HParams overrides
+    sweep: dict = dataclasses.field(default_factory=dict)  # tunable setting -> values; the grid x seeds train together
 
     def __post_init__(self):
         self.env = scenarios.full_name(self.env)  # raises on an unknown scenario
+
+    def settings(self) -> list[dict]:
+        """The grid's configurations in order (the last swept setting varies fastest); `[{}]`
+        without a sweep."""
+        names = list(self.sweep)
+        return [dict(zip(names, values)) for values in itertools.product(*(self.sweep[n] for n in names))]
+
+    @property
+    def rows(self) -> int:
+        """Trained agents: configurations x seeds."""
+        return len(self.settings()) * self.seeds
 
     @property
     def world(self) -> str:
@@ -57,17 +75,50 @@ class RunConfig:
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         self.hparams()  # raises on bad hyperparameters
+        self._validate_sweep()
 
-    def hparams(self) -> agents.HParams:
-        return agents.HParams(algorithm=self.algorithm, **self.hp)
+    def _validate_sweep(self) -> None:
+        if not isinstance(self.sweep, dict):
+            raise ValueError(f"sweep must map settings to lists of values, got {self.sweep!r}")
+        allowed = agents.TUNABLE_BY_ALGORITHM[self.algorithm]
+        for name, values in self.sweep.items():
+            if name not in allowed:
+                raise ValueError(f"sweep: {name!r} is not a tunable setting of {self.algorithm}; allowed: {', '.join(allowed)} "
+                                 "(sizes and structure cannot vary inside one program: train them as separate runs)")
+            if name in self.hp:
+                raise ValueError(f"sweep: {name} is also set as a hyperparameter ({self.hp[name]}); give it in one place")
+            if not isinstance(values, (list, tuple)) or not values:
+                raise ValueError(f"sweep: {name} needs a non-empty list of values, got {values!r}")
+            if len(set(values)) != len(values):
+                raise ValueError(f"sweep: {name} lists a value twice: {list(values)}")
+            for value in values:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f"sweep: {name} values must be numbers, got {value!r}")
+                self.hparams({name: value})  # raises naming the setting and its allowed range
+
+    def hparams(self, setting: dict | None = None) -> agents.HParams:
+        """The agent's settings: `hp` with one configuration of the sweep (default: none)."""
+        return agents.HParams(algorithm=self.algorithm, **self.hp, **(setting or {}))
+
+    def row_hparams(self) -> agents.HParams:
+        """Every row's settings stacked (`agents.stack_hparams`), leaves (rows,)."""
+        return agents.stack_hparams([self.hparams(s) for s in self.settings() for _ in range(self.seeds)])
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
 
+def label(setting: dict) -> str:
+    """A configuration's name, e.g. `actor_lr=0.0001,critic_lr=0.0003` (its policy folder)."""
+    return ",".join(f"{name}={value:g}" for name, value in setting.items())
+
+
 def seed_keys(config: RunConfig) -> jax.Array:
+    """(rows, 2): seed i uses fold_in(PRNGKey(seed), i) in every configuration, so that a
+    configuration's seeds are those of a plain run with its settings."""
     base = jax.random.PRNGKey(config.seed)
-    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(config.seeds))
+    keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(config.seeds))
+    return jnp.tile(keys, (len(config.settings()), 1))
 
 
 class Run:
@@ -76,27 +127,41 @@ class Run:
     def __init__(self, config: RunConfig, devices=None):
         config.validate()
         self.config = config
-        self.sharding = training.seed_sharding(config.seeds, devices)
+        self.sharding = training.seed_sharding(config.rows, devices)
         self.hp = config.hparams()
+        # Every run, sweep or not, passes its settings as traced rows: one code path.
+        self.row_hp = self.shard(config.row_hparams())
         env, params = jaxnav.make(config.env)
         # In-training evaluation on `training` of the run's own world version.
         _, eval_params = jaxnav.make(f"training-{config.world}", env=env)
         self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
-        self.init = jax.jit(jax.vmap(self.trainer.init))
-        self.chunk = jax.jit(jax.vmap(self.trainer.train_chunk, in_axes=(0, None)), static_argnums=1)
+        self._init = jax.jit(jax.vmap(self.trainer.init))
+        self._chunk = jax.jit(jax.vmap(self.trainer.train_chunk, in_axes=(0, None, 0)), static_argnums=1)
         self.evaluate = jax.jit(jax.vmap(self.trainer.evaluate))
 
     def shard(self, tree):
-        """Place every leaf's seed axis on the devices (jit keeps the placement)."""
-        return jax.device_put(tree, self.sharding)
+        """Place every leaf's seed axis on the devices (jit keeps the placement); every process
+        passes the same host values and keeps its own rows."""
+        return distributed.place(tree, self.sharding)
 
     def initial_state(self) -> training.TrainState:
-        return self.init(self.shard(seed_keys(self.config)))
+        return self._init(self.shard(seed_keys(self.config)), self.row_hp)
+
+    def chunk(self, ts: training.TrainState, num_episodes: int):
+        """`num_episodes` more episodes of every row -> ts, log {name: (rows, num_episodes)}."""
+        return self._chunk(ts, num_episodes, self.row_hp)
 
     def eval_keys(self, episode: int) -> jax.Array:
-        # Same maps for every seed at a given evaluation, independent of the training keys.
+        # Same maps for every row at a given evaluation, independent of the training keys.
         key = jax.random.fold_in(jax.random.PRNGKey(10_000 + self.config.seed), episode)
-        return self.shard(jnp.broadcast_to(key, (self.config.seeds, *key.shape)))
+        return self.shard(jnp.broadcast_to(key, (self.config.rows, *key.shape)))
+
+    def row_tags(self) -> list[dict]:
+        """Per row, what its CSV rows start with after `episode`: the configuration (sweeps
+        only) and the seed."""
+        settings, seeds = self.config.settings(), self.config.seeds
+        tag = (lambda c: {}) if not self.config.sweep else (lambda c: {"config": c, **settings[c]})
+        return [{**tag(r // seeds), "seed": r % seeds} for r in range(self.config.rows)]
 
 
 def save_checkpoint(out_dir: str, ts: training.TrainState) -> None:
@@ -104,18 +169,22 @@ def save_checkpoint(out_dir: str, ts: training.TrainState) -> None:
     moment leaves one complete checkpoint (`checkpoint/` or, mid-swap, `checkpoint.old/`)."""
     path = os.path.abspath(os.path.join(out_dir, "checkpoint"))
     tmp, old = path + ".tmp", path + ".old"
-    if os.path.exists(tmp):
+    if distributed.is_main() and os.path.exists(tmp):
         shutil.rmtree(tmp)
-    ckpt = ocp.StandardCheckpointer()
+    distributed.barrier("checkpoint-start")
+    ckpt = ocp.StandardCheckpointer()  # with several processes, each writes its own rows
     ckpt.save(tmp, ts)
     ckpt.wait_until_finished()
-    if os.path.exists(path):
+    distributed.barrier("checkpoint-written")
+    if distributed.is_main():
+        if os.path.exists(path):
+            if os.path.exists(old):
+                shutil.rmtree(old)
+            os.rename(path, old)
+        os.rename(tmp, path)
         if os.path.exists(old):
             shutil.rmtree(old)
-        os.rename(path, old)
-    os.rename(tmp, path)
-    if os.path.exists(old):
-        shutil.rmtree(old)
+    distributed.barrier("checkpoint-swapped")
 
 
 def load_checkpoint(out_dir: str, like: training.TrainState) -> training.TrainState:
@@ -147,11 +216,24 @@ def _drop_rows_after(path: str, episode: int) -> None:
 
 
 def export_policy(path: str, config: RunConfig, ts: training.TrainState) -> str:
-    """What acting needs, for every seed (`evaluation.policy_params`), into the folder `path`."""
-    stacked = evaluation.policy_params(jax.device_get(ts.agent.params), config.hparams())
-    evaluation.save_policies(path, stacked, config.hp, config.algorithm,
-                             {"episodes": int(ts.episode[0]), "seeds": config.seeds, "env": config.env,
-                              "world": config.world})
+    """What acting needs, for every seed (`evaluation.policy_params`), into the folder `path`; a
+    sweep writes one such folder per configuration, `path/LABEL`, listed in `path/sweep.json`."""
+    stacked = evaluation.policy_params(distributed.to_host(ts.agent.params), config.hparams())
+    meta = {"episodes": int(distributed.to_host(ts.episode)[0]), "seeds": config.seeds, "env": config.env,
+            "world": config.world}
+    if not distributed.is_main():
+        return path
+    if not config.sweep:
+        evaluation.save_policies(path, stacked, config.hp, config.algorithm, meta)
+        return path
+    listing = []
+    for c, setting in enumerate(config.settings()):
+        rows = slice(c * config.seeds, (c + 1) * config.seeds)
+        evaluation.save_policies(os.path.join(path, label(setting)), jax.tree.map(lambda x: x[rows], stacked),
+                                 {**config.hp, **setting}, config.algorithm, {**meta, "sweep": setting})
+        listing.append({"config": c, "label": label(setting), "setting": setting})
+    with open(os.path.join(path, "sweep.json"), "w") as f:
+        json.dump({"algorithm": config.algorithm, "sweep": config.sweep, "configs": listing}, f, indent=2)
     return path
 
 
@@ -164,14 +246,16 @@ def _append_csv(path: str, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def _check_finite(log: dict, first_episode: int) -> None:
-    """Raise with the first episode and seed whose loss is not finite."""
+def _check_finite(log: dict, first_episode: int, tags: list[dict]) -> None:
+    """Raise with the first episode and seed (and configuration) whose loss is not finite."""
     for name in ("critic_loss", "actor_loss"):
-        values = np.asarray(log[name])  # (seeds, episodes)
+        values = np.asarray(log[name])  # (rows, episodes)
         bad = ~np.isfinite(values)
         if bad.any():
-            seed, ep = np.argwhere(bad)[0]
-            raise FloatingPointError(f"{name} is not finite at episode {first_episode + ep + 1}, seed {seed}")
+            row, ep = np.argwhere(bad)[0]
+            tag = dict(tags[row])
+            where = f"seed {tag.pop('seed')}" + (f" of config {tag.pop('config')} ({label(tag)})" if "config" in tag else "")
+            raise FloatingPointError(f"{name} is not finite at episode {first_episode + ep + 1}, {where}")
 
 
 def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner: Run | None = None) -> training.TrainState:
@@ -196,47 +280,60 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     elif not resume and has_ckpt:
         raise FileExistsError(f"{out_dir} already holds a run; use --resume or another --out")
     runner = Run(config) if runner is None else runner
+    distributed.check_same(json.dumps(config.to_json(), sort_keys=True) + f"|{out_dir}|{resume}", "run settings")
+    distributed.barrier("settings-read")  # every process has read the folder before process 0 writes it
+    main = distributed.is_main()
+    log = log if main else (lambda *a, **k: None)
     ts = runner.initial_state()
     # A requeued job repeats its command: `--resume` before the first checkpoint starts afresh, so
     # the same command is safe to run at any moment of the run's life.
     resume = resume and has_ckpt
     if resume:
         ts = runner.shard(load_checkpoint(out_dir, ts))
-    for name in ("metrics.csv", "train_log.csv"):
-        _drop_rows_after(os.path.join(out_dir, name), int(ts.episode[0]))
-    os.makedirs(out_dir, exist_ok=True)
-    with open(cfg_path, "w") as f:
-        json.dump(config.to_json(), f, indent=2)
+    done = int(distributed.to_host(ts.episode)[0])
+    if main:
+        for name in ("metrics.csv", "train_log.csv"):
+            _drop_rows_after(os.path.join(out_dir, name), done)
+        os.makedirs(out_dir, exist_ok=True)
+        with open(cfg_path, "w") as f:
+            json.dump(config.to_json(), f, indent=2)
+    distributed.barrier("folder-ready")
 
-    done = int(ts.episode[0])
     n_dev = runner.sharding.mesh.size
-    log(f"{config.algorithm}: {config.seeds} seeds x {config.episodes} episodes on {config.env} "
+    n_configs = len(config.settings())
+    log(f"{config.algorithm}: " + (f"{n_configs} configurations x " if config.sweep else "")
+        + f"{config.seeds} seeds x {config.episodes} episodes on {config.env} "
         f"(world {config.world}) -> {out_dir}"
         + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
-        + (f" (note: {config.seeds} seeds do not divide over the {jax.local_device_count()} devices, so "
-           f"{n_dev} of them run; a multiple of {jax.local_device_count()} seeds uses them all)"
-           if n_dev < jax.local_device_count() else "")
+        + (f" (note: {config.rows} {'rows' if config.sweep else 'seeds'} do not divide over the "
+           f"{jax.device_count()} devices, so {n_dev} of them run; a multiple of "
+           f"{jax.device_count()} {'rows (configurations x seeds)' if config.sweep else 'seeds'} uses them all)"
+           if n_dev < jax.device_count() else "")
+        + (f", {jax.process_count()} processes" if jax.process_count() > 1 else "")
         + (f" (resuming at episode {done})" if resume else "")
         + (" (--resume: no checkpoint yet, starting at episode 0)" if requested_resume and not resume else ""))
+    tags = runner.row_tags()
     t_start, done_start = time.time(), done
     while done < config.episodes:
         n = min(config.eval_every - done % config.eval_every, config.episodes - done)
         # One compiled program per chunk size: eval_every, plus the remainders of odd totals.
         ts, chunk = runner.chunk(ts, n)
-        _check_finite(chunk, done)
+        chunk = distributed.to_host(chunk)
+        _check_finite(chunk, done, tags)
         done += n
-        ev = jax.device_get(runner.evaluate(ts.agent.params, runner.eval_keys(done)))
-        chunk = jax.device_get(chunk)
-        _append_csv(os.path.join(out_dir, "metrics.csv"), [
-            {"episode": done, "seed": s, **{k: float(v[s]) for k, v in ev.items()}} for s in range(config.seeds)])
-        _append_csv(os.path.join(out_dir, "train_log.csv"), [
-            {"episode": done, "seed": s, **{k: float(np.mean(v[s])) for k, v in chunk.items()}}
-            for s in range(config.seeds)])
+        ev = distributed.to_host(runner.evaluate(ts.agent.params, runner.eval_keys(done)))
+        if main:
+            _append_csv(os.path.join(out_dir, "metrics.csv"), [
+                {"episode": done, **tag, **{k: float(v[r]) for k, v in ev.items()}} for r, tag in enumerate(tags)])
+            _append_csv(os.path.join(out_dir, "train_log.csv"), [
+                {"episode": done, **tag, **{k: float(np.mean(v[r])) for k, v in chunk.items()}} for r, tag in enumerate(tags)])
         save_checkpoint(out_dir, ts)
         rate = (done - done_start) / (time.time() - t_start)
         eta = (config.episodes - done) / max(rate, 1e-9)
+        per_config = ev["goal_rate"].reshape(-1, config.seeds).mean(1)
         log(f"episode {done:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
             f"eval goal {ev['goal_rate'].mean():.2f} collision {ev['collision_rate'].mean():.2f} "
-            f"timeout {ev['timeout_rate'].mean():.2f} return {ev['return'].mean():8.1f}", flush=True)
+            f"timeout {ev['timeout_rate'].mean():.2f} return {ev['return'].mean():8.1f}"
+            + (f"  goal by config {' '.join(f'{g:.2f}' for g in per_config)}" if config.sweep else ""), flush=True)
     export_policy(os.path.join(out_dir, "policy"), config, ts)
     return ts

@@ -5,6 +5,13 @@
     ts, log = jax.jit(jax.vmap(trainer.train_chunk, (0, None)), static_argnums=1)(ts, 100)
     metrics = jax.jit(jax.vmap(trainer.evaluate))(ts.agent.params, eval_keys)
 
+Sweeps: `init`, `train_episode` and `train_chunk` also take an `HParams` whose tunable leaves are
+traced, so settings vmap beside the seeds (one row per setting and seed):
+
+    hps = agents.stack_hparams([hp.replace(actor_lr=lr) for lr in lrs for _ in range(seeds)])
+    ts = jax.vmap(trainer.init)(keys, hps)
+    ts, log = jax.jit(jax.vmap(trainer.train_chunk, (0, None, 0)), static_argnums=1)(ts, 100, hps)
+
 Per seed, the paper's schedule (SPEC §7): run one exploring episode (stopping as soon as it ends,
 not after 300 steps), append it to the replay, then 10 critic and 5 actor updates; repeat.
 `train_chunk` is a `lax.scan` over many such episodes; under `vmap` the step loop of an episode
@@ -99,11 +106,24 @@ def use_every_core() -> None:
 
 
 def seed_sharding(seeds: int, devices=None) -> NamedSharding:
-    """Shard the leading (seed) axis over the most local devices that divide `seeds`; on one
-    device this is plain vmap. XLA's SPMD partitioner then runs each device's seeds locally."""
-    devices = jax.local_devices() if devices is None else list(devices)
-    n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
-    return NamedSharding(Mesh(np.array(devices[:n]), ("seed",)), PartitionSpec("seed"))
+    """Shard the leading (seed, or sweep row) axis over the most devices that divide `seeds`; on
+    one device this is plain vmap. XLA's SPMD partitioner then runs each device's seeds locally.
+    `devices` defaults to every device of every process (`jax.distributed`): each process then
+    holds an equal block of rows on the same number of its own devices."""
+    devices = jax.devices() if devices is None else list(devices)
+    processes = sorted({d.process_index for d in devices})
+    if len(processes) == 1:
+        n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
+        chosen = devices[:n]
+    else:
+        if seeds % len(processes):
+            raise ValueError(f"{seeds} seeds (x configurations) do not divide over {len(processes)} processes; "
+                             f"use a multiple of {len(processes)}")
+        own = [[d for d in devices if d.process_index == p] for p in processes]
+        per_process = seeds // len(processes)
+        k = max(k for k in range(1, min(map(len, own)) + 1) if per_process % k == 0)
+        chosen = [d for mine in own for d in mine[:k]]
+    return NamedSharding(Mesh(np.array(chosen), ("seed",)), PartitionSpec("seed"))
 
 
 class Trainer(NamedTuple):
@@ -121,21 +141,37 @@ def make_train(
     eval_params: EnvParams | None = None,
     eval_episodes: int = 30,
 ) -> Trainer:
-    """Pure per-seed functions for training `hp` on `env_params` (vmap them over seeds)."""
+    """Pure per-seed functions for training `hp` on `env_params` (vmap them over seeds).
+
+    `init`, `train_episode` and `train_chunk` take an optional `hp` of the same static fields
+    (its tunable settings possibly traced, e.g. one row of `agents.stack_hparams`); without it
+    they train the `hp` given here."""
+    base_hp = hp
     eval_params = env_params if eval_params is None else eval_params
     T = int(env_params.max_steps_in_episode)
     if T != hp.max_episode_steps:
         raise ValueError(f"env max_steps_in_episode ({T}) must equal hp.max_episode_steps ({hp.max_episode_steps})")
     H = hp.history
+    static = jax.tree.structure(base_hp)
 
-    def rollout(agent_params, key, params: EnvParams, explore: bool) -> Episode:
+    def settings(hp):
+        if hp is None:
+            return base_hp
+        if jax.tree.structure(hp) != static:
+            raise ValueError("make_train: the hp passed in differs from make_train's hp in a static field "
+                             f"(only {', '.join(agents.TUNABLE)} may differ)")
+        return hp
+
+    def rollout(agent_params, key, params: EnvParams, explore: bool, hp=None) -> Episode:
         """One episode of this agent from a fresh map; stops when it ends."""
+        hp = settings(hp)
         k_reset, k_loop = jax.random.split(key)
         obs0, state = env.reset_env(k_reset, params)
         policy = lambda window, k: agents.act(agent_params, window, k, explore, hp)
         return run_episode(env, params, policy, k_loop, obs0, state, H, T)
 
-    def init(key) -> TrainState:
+    def init(key, hp=None) -> TrainState:
+        hp = settings(hp)
         k_agent, k_train = jax.random.split(key)
         return TrainState(
             agent=agents.init(k_agent, hp),
@@ -144,17 +180,19 @@ def make_train(
             episode=jnp.int32(0),
         )
 
-    def train_episode(ts: TrainState, _=None):
+    def train_episode(ts: TrainState, hp=None):
+        hp = settings(hp)
         key, k_roll, k_update = jax.random.split(ts.key, 3)
-        ep = rollout(ts.agent.params, k_roll, env_params, True)
+        ep = rollout(ts.agent.params, k_roll, env_params, True, hp)
         buf = replay.add_episode(ts.replay, ep.obs, ep.actions, ep.rewards, ep.terminated, ep.length)
         agent, losses = agents.maybe_update(ts.agent, buf, k_update, hp)
         log = {"return": ep.ret, "length": ep.length, "goal": ep.goal, "collision": ep.collision, **losses}
         return TrainState(agent=agent, replay=buf, key=key, episode=ts.episode + 1), log
 
-    def train_chunk(ts: TrainState, num_episodes: int):
+    def train_chunk(ts: TrainState, num_episodes: int, hp=None):
         """`num_episodes` (static) episodes with their updates -> ts, per-episode log (num_episodes,)."""
-        return jax.lax.scan(train_episode, ts, None, length=num_episodes)
+        hp = settings(hp)
+        return jax.lax.scan(lambda ts, _: train_episode(ts, hp), ts, None, length=num_episodes)
 
     def evaluate(agent_params, key) -> dict:
         """Deterministic policy on `eval_episodes` random maps -> goal/collision/timeout rates, return."""

@@ -81,7 +81,9 @@ def test_paper_defaults():
     assert hp.target_entropy_value == -2.0 and hp.log_std_min == math.log(1e-3)
     assert (hp.feature_sizes, hp.lstm_size, hp.head_sizes) == ((128, 64), 64, (400, 300))
     assert hp.replay_history == 20 and agents.HParams(algorithm="td3").replay_history == 1
-    assert jax.tree_util.tree_leaves(hp) == []  # all static: passes through jit/vmap
+    # The continuous settings are the pytree's leaves (sweeps trace them); the rest is structure.
+    names = [str(k[0]) for k, _ in jax.tree_util.tree_flatten_with_path(hp)[0]]
+    assert names == [f".{n}" for n in agents.TUNABLE if n != "target_entropy"]  # None: no leaf
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,8 @@
 """TAO-TD3, TD3 and SAC: pure, jittable, vmappable agent functions.
 
-Public API (``hp`` is an ``HParams``; all of its fields are static)::
+Public API (``hp`` is an ``HParams``: closed over or static, its settings are constants; its
+``TUNABLE`` continuous settings are pytree leaves, so ``stack_hparams`` of several settings vmaps
+them beside the seeds, e.g. ``jax.vmap(update, (0, 0, 0, 0))(states, bufs, keys, stacked)``)::
 
     hp = HParams(algorithm="tao_td3")            # or "td3", "sac"; paper defaults
     state = init(key, hp)                         # AgentState; jax.vmap(init, (0, None))(keys, hp)
@@ -24,10 +26,10 @@ import jax.numpy as jnp
 
 from jaxnav import replay
 from jaxnav.agents import common, sac, td3
-from jaxnav.agents.common import ALGORITHMS, BACKBONES, AgentState, HParams
+from jaxnav.agents.common import ALGORITHMS, BACKBONES, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
 
 __all__ = [
-    "ALGORITHMS", "BACKBONES", "AgentState", "HParams", "init", "init_replay", "update",
+    "ALGORITHMS", "BACKBONES", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams", "stack_hparams", "init", "init_replay", "update",
     "maybe_update", "can_update", "act", "empty_metrics", "common", "td3", "sac",
 ]
 

@@ -21,11 +21,13 @@ feature MLP, so the LSTM window is the only difference between TD3 and TAO-TD3.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Optional, Tuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from flax import struct
 
@@ -36,16 +38,27 @@ BACKBONES = ("shared", "separate")
 
 
 def _static(default, doc: str):
-    """A static field; ``doc`` (with the value's source: paper, spec or ours) feeds ``--help``."""
-    return struct.field(pytree_node=False, default=default, metadata={"doc": doc})
+    """A static field: sizes and structure; ``doc`` (with the value's source: paper, spec or
+    ours) feeds ``--help``."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "tunable": False})
 
 
-@struct.dataclass
+def _tunable(default, doc: str):
+    """A continuous setting that is a pytree leaf, so that it can be traced and vmapped beside
+    the seed axis (sweeps); closed over as a Python number it is a compile-time constant."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "tunable": True})
+
+
+@dataclasses.dataclass(frozen=True)
 class HParams:
     """Every Table III value (paper default) plus the settings the paper leaves open (ours).
 
-    All fields are static (no pytree leaves), so an ``HParams`` can be passed straight through
-    ``jit``/``vmap``/``scan`` or closed over. Invalid values raise ``ValueError``.
+    A pytree: the continuous settings (``TUNABLE``: learning rates, weight decay, gamma, tau,
+    noise, SAC's temperature) are its leaves, everything else is static structure. Closed over
+    or passed as a static argument it is a set of constants, as before; passed through
+    ``jit``/``vmap`` its leaves are traced, so ``stack_hparams`` of several settings trains them
+    in one program. Invalid values raise ``ValueError`` (traced values are checked where they
+    are made, e.g. by ``stack_hparams``).
     """
 
     algorithm: str = _static("tao_td3", "'tao_td3' | 'td3' | 'sac'")
@@ -59,31 +72,35 @@ class HParams:
     head_sizes: Tuple[int, ...] = _static((400, 300), "actor and critic head MLPs (paper)")
     negative_slope: float = _static(0.01, "LeakyReLU slope (ours: flax default)")
     # --- Table III, common
-    actor_lr: float = _static(1e-4, "actor learning rate (paper)")
-    critic_lr: float = _static(1e-4, "critic learning rate (paper)")
-    weight_decay: float = _static(0.01, "AdamW decoupled weight decay (ours)")
+    actor_lr: float = _tunable(1e-4, "actor learning rate (paper)")
+    critic_lr: float = _tunable(1e-4, "critic learning rate (paper)")
+    weight_decay: float = _tunable(0.01, "AdamW decoupled weight decay (ours)")
     batch_size: int = _static(64, "mini-batch size (paper)")
     replay_capacity: int = _static(50_000, "replay capacity in transitions (paper)")
     replay_extra_slots: Optional[int] = _static(None, "None: replay.default_extra_slots (ours)")
     critic_updates: int = _static(10, "critic updates per episode (paper)")
     actor_updates: int = _static(5, "actor updates per episode (paper); delay = 10 / 5 = 2")
-    gamma: float = _static(0.99, "discount (paper)")
-    tau: float = _static(0.005, "soft-update coefficient, after each actor update (paper)")
+    gamma: float = _tunable(0.99, "discount (paper)")
+    tau: float = _tunable(0.005, "soft-update coefficient, after each actor update (paper)")
     max_episode_steps: int = _static(300, "max episode duration (paper)")
     # --- Table III, TD3 / TAO-TD3
-    exploration_std: float = _static(0.15, "policy (exploration) noise std (paper)")
-    exploration_clip: float = _static(0.5, "exploration noise clip (ours)")
-    target_noise_std: float = _static(0.2, "target policy smoothing std (ours: TD3 default)")
-    target_noise_clip: float = _static(0.5, "target policy smoothing clip (ours: TD3 default)")
+    exploration_std: float = _tunable(0.15, "policy (exploration) noise std (paper)")
+    exploration_clip: float = _tunable(0.5, "exploration noise clip (ours)")
+    target_noise_std: float = _tunable(0.2, "target policy smoothing std (ours: TD3 default)")
+    target_noise_clip: float = _tunable(0.5, "target policy smoothing clip (ours: TD3 default)")
     # --- Table III, SAC
-    alpha_lr: float = _static(1e-4, "temperature learning rate (paper), plain Adam (ours)")
-    target_entropy: Optional[float] = _static(None, "None: -action_dim = -2 (spec)")
-    init_log_alpha: float = _static(0.0, "initial temperature alpha = 1 (ours)")
+    alpha_lr: float = _tunable(1e-4, "temperature learning rate (paper), plain Adam (ours)")
+    target_entropy: Optional[float] = _tunable(None, "None: -action_dim = -2 (spec)")
+    init_log_alpha: float = _tunable(0.0, "initial temperature alpha = 1 (ours)")
     log_std_min: float = _static(math.log(1e-3), "log-std clip, lower (paper: 1e-3)")
     log_std_max: float = _static(2.0, "log-std clip, upper (ours)")
 
     def __post_init__(self):
         _validate(self)
+
+    def replace(self, **changes) -> "HParams":
+        """A copy with ``changes``, validated."""
+        return dataclasses.replace(self, **changes)
 
     # --- derived
     @property
@@ -106,8 +123,55 @@ class HParams:
         return self.critic_updates // self.actor_updates
 
     @property
-    def target_entropy_value(self) -> float:
+    def target_entropy_value(self):
         return -float(self.action_dim) if self.target_entropy is None else self.target_entropy
+
+
+TUNABLE = tuple(f.name for f in dataclasses.fields(HParams) if f.metadata["tunable"])
+_STATIC = tuple(f.name for f in dataclasses.fields(HParams) if not f.metadata["tunable"])
+# The tunable settings each algorithm reads (a sweep over another one would train copies).
+TUNABLE_BY_ALGORITHM = {
+    "td3": ("actor_lr", "critic_lr", "weight_decay", "gamma", "tau", "exploration_std",
+            "exploration_clip", "target_noise_std", "target_noise_clip"),
+    "sac": ("actor_lr", "critic_lr", "weight_decay", "gamma", "tau", "alpha_lr", "target_entropy",
+            "init_log_alpha"),
+}
+TUNABLE_BY_ALGORITHM["tao_td3"] = TUNABLE_BY_ALGORITHM["td3"]
+
+
+def _unflatten(static, leaves) -> HParams:
+    # Bypasses __init__: jax rebuilds pytrees with tracers, axis specs or placeholders as leaves,
+    # which are not settings to validate.
+    hp = object.__new__(HParams)
+    for name, value in zip(_STATIC, static):
+        object.__setattr__(hp, name, value)
+    for name, value in zip(TUNABLE, leaves):
+        object.__setattr__(hp, name, value)
+    return hp
+
+
+jax.tree_util.register_pytree_with_keys(
+    HParams,
+    lambda hp: ([(jax.tree_util.GetAttrKey(n), getattr(hp, n)) for n in TUNABLE],
+                tuple(getattr(hp, n) for n in _STATIC)),
+    _unflatten,
+    flatten_func=lambda hp: ([getattr(hp, n) for n in TUNABLE], tuple(getattr(hp, n) for n in _STATIC)),
+)
+
+
+def stack_hparams(settings: list[HParams]) -> HParams:
+    """One ``HParams`` whose tunable leaves are float32 arrays ``(len(settings),)``, for
+    ``vmap`` over settings (rows); the settings must share every static field."""
+    if not settings:
+        raise ValueError("stack_hparams needs at least one setting")
+    first = jax.tree.structure(settings[0])
+    for hp in settings[1:]:
+        if jax.tree.structure(hp) != first:
+            differ = [n for n in _STATIC if getattr(hp, n) != getattr(settings[0], n)]
+            differ += [n for n in TUNABLE if (getattr(hp, n) is None) != (getattr(settings[0], n) is None)]
+            raise ValueError(f"stack_hparams: settings differ in static fields ({', '.join(differ)}); "
+                             f"only {', '.join(TUNABLE)} may vary")
+    return jax.tree.map(lambda *v: jnp.asarray(np.asarray(v, np.float32)), *settings)
 
 
 def _validate(hp: HParams) -> None:
@@ -123,11 +187,18 @@ def _validate(hp: HParams) -> None:
 
     def in_range(name, lo, hi, lo_open=False, hi_open=False):
         val = getattr(hp, name)
-        ok = isinstance(val, (int, float)) and not isinstance(val, bool) and math.isfinite(val)
-        ok = ok and (val > lo if lo_open else val >= lo) and (val < hi if hi_open else val <= hi)
-        if not ok:
-            lb, rb = "(" if lo_open else "[", ")" if hi_open else "]"
-            raise ValueError(f"{name} must be in {lb}{lo}, {hi}{rb}, got {val!r}")
+        if isinstance(val, jax.core.Tracer):
+            return  # checked where it was made
+        if isinstance(val, (np.ndarray, jax.Array)) and np.issubdtype(val.dtype, np.floating):
+            values = [float(v) for v in np.asarray(val).ravel()]  # stacked settings: each one
+        else:
+            values = [val]
+        for v in values:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            ok = ok and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+            if not ok:
+                lb, rb = "(" if lo_open else "[", ")" if hi_open else "]"
+                raise ValueError(f"{name} must be in {lb}{lo}, {hi}{rb}, got {v!r}")
 
     choice("algorithm", ALGORITHMS)
     choice("backbone", BACKBONES)
