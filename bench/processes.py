@@ -1,6 +1,6 @@
 """What several processes buy: training episodes per second with 1 and 2 `train.py` processes.
 
-    python bench/processes.py                       # TAO-TD3, 2 seeds, 1 device per process
+    python bench/processes.py                       # TAO-TD3, 10 seeds, 30 episodes
     python bench/processes.py --algo td3 --seeds 4 --episodes 60
 
 Runs the same `train.py` command three ways, each process pinned to its own core (`taskset`) with
@@ -35,7 +35,7 @@ def measure(args, processes: int, cores: list[str], devices: int) -> float:
     """Seed-episodes per second of one run."""
     out = tempfile.mkdtemp(prefix="jaxnav-bench-")
     base = [sys.executable, "train.py", "--algo", args.algo, "--seeds", str(args.seeds), "--episodes", str(args.episodes),
-            "--eval-every", str(args.eval_every), "--out", os.path.join(out, "run")]
+            "--eval-every", str(args.eval_every), "--eval-episodes", str(args.eval_episodes), "--out", os.path.join(out, "run")]
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", PYTHONUNBUFFERED="1")
     port, procs = _port(), []
     for i in range(processes):
@@ -58,13 +58,16 @@ def measure(args, processes: int, cores: list[str], devices: int) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="tao_td3")
-    p.add_argument("--seeds", type=int, default=2, help="seeds in total (split between the processes)")
-    p.add_argument("--episodes", type=int, default=40)
+    p.add_argument("--seeds", type=int, default=10, help="seeds in total (split between the processes)")
+    p.add_argument("--episodes", type=int, default=30)
     p.add_argument("--eval-every", type=int, default=10, help="episodes per chunk (a progress line each)")
+    p.add_argument("--eval-episodes", type=int, default=1,
+                   help="maps per in-chunk evaluation (default 1, so that training, not evaluation, is timed)")
     args = p.parse_args()
     if (os.cpu_count() or 1) < 2:
         raise SystemExit("needs 2 cores")
     print(f"{args.algo}, {args.seeds} seeds, {args.episodes} episodes, chunks of {args.eval_every} "
+          f"with {args.eval_episodes} evaluation map(s) each "
           f"(rate over chunks 2..{args.episodes // args.eval_every}), {os.cpu_count()} cores")
     one = measure(args, 1, ["0"], 1)
     print(f"1 process,  1 core  (1 device):          {one:7.2f} seed-episodes/s", flush=True)

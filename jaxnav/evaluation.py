@@ -15,13 +15,14 @@ import os
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import PartitionSpec
 import numpy as np
 from flax import serialization
 
 from jaxnav import agents, distributed, scenarios, tao
 from jaxnav.env import EnvParams, NavEnv
 from jaxnav.levels import Level, num_levels
-from jaxnav.training import Episode, run_episode, seed_sharding
+from jaxnav.training import Episode, on_each_device, run_episode, seed_sharding
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
 
@@ -258,16 +259,20 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
     stacked = distributed.place(stacked, sharding)
     # Several processes (jax.distributed): the episodes are the same everywhere, the seeds split.
     params, keys, levels = distributed.replicate((params, keys, levels), sharding.mesh)
-    out = _evaluate(stacked, params, keys, levels, env, hp, slots, keep)
+    out = _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding)
     return {k: np.asarray(v) for k, v in distributed.to_host(out).items()}
 
 
-@functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep"))
-def _evaluate(stacked, params, keys, levels, env, hp, slots, keep):
+@functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep", "sharding"))
+def _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding):
     def policy(p):
         act = policy_fn(hp, p)
         return act if keep is None else (lambda window, key: act(tao.forget_past(window, keep), key))
-    return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots, levels))(stacked)
+
+    def seeds(stacked, params, keys, levels):
+        return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots, levels))(stacked)
+    same = PartitionSpec()  # every device meets every episode; each runs its own seeds
+    return on_each_device(seeds, sharding, (sharding.spec, same, same, same))(stacked, params, keys, levels)
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200) -> float:

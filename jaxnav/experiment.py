@@ -135,9 +135,11 @@ class Run:
         # In-training evaluation on `training` of the run's own world version.
         _, eval_params = jaxnav.make(f"training-{config.world}", env=env)
         self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
-        self._init = jax.jit(jax.vmap(self.trainer.init))
-        self._chunk = jax.jit(jax.vmap(self.trainer.train_chunk, in_axes=(0, None, 0)), static_argnums=1)
-        self.evaluate = jax.jit(jax.vmap(self.trainer.evaluate))
+        each = lambda fn: training.on_each_device(jax.vmap(fn), self.sharding)  # devices never wait for each other
+        tr = self.trainer
+        self._init = jax.jit(each(tr.init))
+        self._chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp), static_argnums=1)
+        self.evaluate = jax.jit(each(tr.evaluate))
 
     def shard(self, tree):
         """Place every leaf's seed axis on the devices (jit keeps the placement); every process

@@ -126,6 +126,17 @@ def seed_sharding(seeds: int, devices=None) -> NamedSharding:
     return NamedSharding(Mesh(np.array(chosen), ("seed",)), PartitionSpec("seed"))
 
 
+def on_each_device(fn, sharding: NamedSharding, in_specs=None):
+    """`fn` (vmapped over rows) run by each device of `sharding` on its own rows, with no
+    communication (`shard_map`). Under plain sharding, a vmapped `while_loop` (an episode's steps)
+    needs every device's rows at every iteration to decide whether to go on, so the devices
+    wait for each other at every environment step; here each device's loop ends with its own
+    rows. `in_specs` default: every argument sharded by rows like the outputs."""
+    rows = sharding.spec
+    return jax.shard_map(fn, mesh=sharding.mesh, in_specs=rows if in_specs is None else in_specs,
+                         out_specs=rows, check_vma=False)
+
+
 class Trainer(NamedTuple):
     init: callable
     rollout: callable
