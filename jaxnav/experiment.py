@@ -110,7 +110,7 @@ class RunConfig:
 
 def label(setting: dict) -> str:
     """A configuration's name, e.g. `actor_lr=0.0001,critic_lr=0.0003` (its policy folder)."""
-    return ",".join(f"{name}={value:g}" for name, value in setting.items())
+    return ",".join(f"{name}={float(value)!r}" for name, value in setting.items())  # shortest exact: unique
 
 
 def seed_keys(config: RunConfig) -> jax.Array:
