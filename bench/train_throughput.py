@@ -95,11 +95,13 @@ def main() -> None:
         ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
         keys = jax.device_put(jax.random.split(jax.random.PRNGKey(1), args.seeds), sharding)
 
-        roll = jax.jit(jax.vmap(lambda p, k: tr.rollout(p, k, params, True)))
+        # As `experiment.Run` runs them: each device its own seeds, no waiting for the others.
+        each = lambda fn: jax.jit(training.on_each_device(jax.vmap(fn), sharding))
+        roll = each(lambda p, k: tr.rollout(p, k, params, True))
         t_roll = median_time(roll, ts.agent.params, keys, repeats=args.repeats)
         steps = float(jnp.max(roll(ts.agent.params, keys).length))
 
-        upd = jax.jit(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)))
+        upd = each(lambda a, b, k: agents.update(a, b, k, hp))
         t_upd = median_time(upd, ts.agent, ts.replay, keys, repeats=args.repeats)
         flops = matmul_flops(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)), ts.agent, ts.replay, keys)
         projected = (t_roll + t_upd) * args.episodes / 60
