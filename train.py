@@ -12,6 +12,8 @@ import os
 import sys
 import time
 
+import jax
+
 from jaxnav import agents, distributed, training
 from jaxnav.experiment import RunConfig, run
 
@@ -82,21 +84,27 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
     algos = list(agents.ALGORITHMS) if args.algo == "all" else [args.algo]
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    for algo in algos:
-        if args.out is None:
-            out = os.path.join("results", "runs", f"{algo}-{stamp}")
-        else:
-            out = args.out if len(algos) == 1 else os.path.join(args.out, algo)
-        try:
+    runs = []
+    try:  # every run's settings are checked before the first one trains
+        if args.out is None and jax.process_count() > 1:
+            raise ValueError("--out is needed with several processes: one run folder that every host sees")
+        for algo in algos:
+            if args.out is None:
+                out = os.path.join("results", "runs", f"{algo}-{stamp}")
+            else:
+                out = args.out if len(algos) == 1 else os.path.join(args.out, algo)
             config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
                                eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
                                hp=overrides, sweep=_parse_sweep(args.sweep))
+            config.validate()
+            runs.append((config, out))
+        for config, out in runs:
             run(config, out, resume=args.resume)
-        except (ValueError, FileNotFoundError, FileExistsError, FloatingPointError) as err:
-            print(f"error: {err}", file=sys.stderr)
-            return distributed.exit_code(2)
-        if distributed.is_main():
-            print(f"policies exported to {os.path.join(out, 'policy')}")
+            if distributed.is_main():
+                print(f"policies exported to {os.path.join(out, 'policy')}")
+    except (ValueError, FileNotFoundError, FileExistsError, FloatingPointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return distributed.exit_code(2)
     return 0
 
 

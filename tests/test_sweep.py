@@ -119,6 +119,14 @@ def test_bad_sweeps_fail_clearly_naming_the_setting():
     assert train._parse_sweep(["actor-lr=1e-4,3e-4", "gamma=0.9"]) == {"actor_lr": [1e-4, 3e-4], "gamma": [0.9]}
 
 
+def test_algo_all_checks_every_run_before_training_any(tmp_path):
+    import train
+
+    # exploration_std is TD3's and TAO-TD3's, not SAC's: nothing may train before SAC's run refuses.
+    assert train.main(["--algo", "all", "--sweep", "exploration_std=0.1,0.2", "--out", str(tmp_path / "r")]) == 2
+    assert not (tmp_path / "r").exists()
+
+
 def test_stacked_settings_vmap_and_must_share_their_structure():
     hp = agents.HParams(algorithm="td3")
     stacked = agents.stack_hparams([hp, hp.replace(actor_lr=3e-4)])
