@@ -259,7 +259,10 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
     stacked = distributed.place(stacked, sharding)
     # Several processes (jax.distributed): the episodes are the same everywhere, the seeds split.
     params, keys, levels = distributed.replicate((params, keys, levels), sharding.mesh)
-    out = _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding)
+    # Acting (deterministic) reads none of the tunable settings: with them at their defaults, one
+    # compiled program serves every configuration of a sweep (hp is a static argument).
+    acting = hp.replace(**{name: getattr(agents.HParams(), name) for name in agents.TUNABLE})
+    out = _evaluate(stacked, params, keys, levels, env, acting, slots, keep, sharding)
     return {k: np.asarray(v) for k, v in distributed.to_host(out).items()}
 
 

@@ -185,3 +185,17 @@ def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_p
     assert not np.allclose(present["return"], full["return"])  # the past mattered to this policy
     with pytest.raises(ValueError, match="keep must lie in"):
         run(5)
+
+
+def test_one_compiled_evaluation_serves_every_configuration_of_a_sweep():
+    ev = evaluation
+    env, params = jaxnav.make("training", max_steps_in_episode=20)
+    hp = agents.HParams(algorithm="td3", history=4, max_episode_steps=20, feature_sizes=(8,), head_sizes=(8,))
+    stacked = jax.vmap(lambda k: ev.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    keys = ev.episode_keys(0, 3)
+    first = ev.evaluate(env, params, hp, stacked, keys, slots=3)
+    compiled = ev._evaluate._cache_size()
+    other = ev.evaluate(env, params, hp.replace(actor_lr=3e-4, tau=0.01, exploration_std=0.3), stacked, keys, slots=3)
+    assert ev._evaluate._cache_size() == compiled  # no new program for other learning rates or noise
+    for name in first:
+        np.testing.assert_array_equal(first[name], other[name])
