@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# World v1's full protocol (issue 11): TAO-TD3 and standard-setting TD3 (shared backbone, as v0),
+# 10 seeds x 10,000 episodes each on training-v1, then the 3,000-episode Monte Carlo on the five
+# v1 scenarios and the collision/timeout census, into results/:
+#   bash scripts/reproduce_v1.sh [RUNS_DIR]
+# RUNS_DIR (default results/runs/v1) receives the runs with their checkpoints; only config.json,
+# metrics.csv, train_log.csv and stdout.log are copied to results/runs/v1/<algo>/, the policies to
+# results/policies/v1/<algo>/. Resumable: rerunning continues an interrupted run. Settings fixed
+# before any v1 result was seen (session 6); the session-6/7 runs were trained with these commands.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUNS=${1:-results/runs/v1}
+
+for algo in tao_td3 td3; do
+  out="$RUNS/$algo"
+  if [ ! -f "$out/policy/policy.json" ]; then
+    mkdir -p "$out"
+    python train.py --algo "$algo" --seeds 10 --env training-v1 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
+  fi
+  if [ "$RUNS" != results/runs/v1 ]; then
+    mkdir -p "results/runs/v1/$algo"
+    cp "$out/config.json" "$out/metrics.csv" "$out/train_log.csv" "results/runs/v1/$algo/"
+    if [ -f "$out/stdout.log" ]; then cp "$out/stdout.log" "results/runs/v1/$algo/"; fi
+  fi
+  rm -rf "results/policies/v1/$algo"
+  mkdir -p results/policies/v1
+  cp -r "$out/policy" "results/policies/v1/$algo"
+done
+
+python eval.py --episodes 3000 --env all-v1 --algos tao_td3 td3 --policies results/policies/v1 --out results/eval/v1
+python scripts/census.py --policies results/policies/v1 --algos tao_td3 td3 --env static3-v1 training-v1 \
+  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v1.json
+python scripts/report_tables.py --eval results/eval/v1/eval.json \
+  --runs results/runs/v1/tao_td3 results/runs/v1/td3 > results/tables_v1.md
