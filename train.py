@@ -86,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     runs = []
     try:  # every run's settings are checked before the first one trains
+        sweep = _parse_sweep(args.sweep)
         if args.out is None and jax.process_count() > 1:
             raise ValueError("--out is needed with several processes: one run folder that every host sees")
         for algo in algos:
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                 out = args.out if len(algos) == 1 else os.path.join(args.out, algo)
             config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
                                eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
-                               hp=overrides, sweep=_parse_sweep(args.sweep))
+                               hp=overrides, sweep=sweep)
             config.validate()
             runs.append((config, out))
         for config, out in runs:

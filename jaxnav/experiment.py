@@ -291,7 +291,7 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     # the same command is safe to run at any moment of the run's life.
     resume = resume and has_ckpt
     if resume:
-        ts = runner.shard(load_checkpoint(out_dir, ts))
+        ts = load_checkpoint(out_dir, ts)  # orbax restores onto ts's own sharding
     done = int(distributed.to_host(ts.episode)[0])
     if main:
         for name in ("metrics.csv", "train_log.csv"):

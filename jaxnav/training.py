@@ -107,7 +107,7 @@ def use_every_core() -> None:
 
 def seed_sharding(seeds: int, devices=None) -> NamedSharding:
     """Shard the leading (seed, or sweep row) axis over the most devices that divide `seeds`; on
-    one device this is plain vmap. XLA's SPMD partitioner then runs each device's seeds locally.
+    one device this is plain vmap. `on_each_device` then runs each device's rows on their own.
     `devices` defaults to every device of every process (`jax.distributed`): each process then
     holds an equal block of rows on the same number of its own devices."""
     devices = jax.devices() if devices is None else list(devices)

@@ -150,12 +150,16 @@ def _unflatten(static, leaves) -> HParams:
     return hp
 
 
+def _flatten(hp: HParams):
+    return [getattr(hp, n) for n in TUNABLE], tuple(getattr(hp, n) for n in _STATIC)
+
+
+_KEYS = tuple(jax.tree_util.GetAttrKey(n) for n in TUNABLE)
 jax.tree_util.register_pytree_with_keys(
     HParams,
-    lambda hp: ([(jax.tree_util.GetAttrKey(n), getattr(hp, n)) for n in TUNABLE],
-                tuple(getattr(hp, n) for n in _STATIC)),
+    lambda hp: (list(zip(_KEYS, _flatten(hp)[0])), _flatten(hp)[1]),
     _unflatten,
-    flatten_func=lambda hp: ([getattr(hp, n) for n in TUNABLE], tuple(getattr(hp, n) for n in _STATIC)),
+    flatten_func=_flatten,
 )
 
 
