@@ -2,12 +2,14 @@
 
     python bench/train_throughput.py                    # 10 seeds, all three algorithms
     python bench/train_throughput.py --algos tao_td3 --seeds 10
+    python bench/train_throughput.py --precisions float32 bfloat16   # the default: both, back to back
 
 For each algorithm: the median time of one vmapped exploring episode (rollout, stopping when every
 seed's episode has ended), of one episode's updates (10 critic + 5 actor, all seeds), the
 projected wall-clock of the 10,000-episode run, and the matmul FLOP/s of the update (counted from
 its jaxpr, loops included; see `matmul_flops`) against a float32 matmul peak measured in the same
-process.
+process. Each precision (`HParams.precision`) is timed back to back in the same process; the last
+line is the bfloat16 / float32 speed-up of the updates, the rollout and the projected run.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
-from jaxnav import agents, replay, training  # noqa: E402
+from jaxnav import agents, networks, replay, training  # noqa: E402
 
 # As train.py: one host device per core, seeds sharded over them. Compare with one device by
 # running with XLA_FLAGS=--xla_force_host_platform_device_count=1.
@@ -77,6 +79,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10_000, help="for the projection")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--warm-episodes", type=int, default=20, help="episodes run first to fill the replay")
+    parser.add_argument("--precisions", nargs="+", default=["float32", "bfloat16"], choices=networks.PRECISIONS)
     args = parser.parse_args()
 
     env, params = jaxnav.make("training")
@@ -85,10 +88,11 @@ def main() -> None:
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s (one device); {args.seeds} seeds over "
           f"{sharding.mesh.size} device(s)")
-    print(f"{'algo':>8} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
+    print(f"{'algo':>8} {'precision':>9} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
           f"{'update GFLOP/s':>15} {'% of peak':>9}")
-    for algo in args.algos:
-        hp = agents.HParams(algorithm=algo)
+    times = {}
+    for algo, precision in [(a, p) for a in args.algos for p in args.precisions]:
+        hp = agents.HParams(algorithm=algo, precision=precision)
         tr = training.make_train(hp, env, params)
         ts = jax.jit(jax.vmap(tr.init))(jax.device_put(jax.random.split(jax.random.PRNGKey(0), args.seeds), sharding))
         chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)
@@ -105,10 +109,15 @@ def main() -> None:
         t_upd = median_time(upd, ts.agent, ts.replay, keys, repeats=args.repeats)
         flops = matmul_flops(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)), ts.agent, ts.replay, keys)
         projected = (t_roll + t_upd) * args.episodes / 60
-        print(f"{algo:>8} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
+        times[algo, precision] = (t_roll, t_upd, projected)
+        print(f"{algo:>8} {precision:>9} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
               f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
     mem = replay.replay_nbytes(n_seeds=10)
     print(f"# replay memory, 10 TAO-TD3 seeds at capacity: {mem}")
+    if {"float32", "bfloat16"} <= set(args.precisions):
+        print("bfloat16 speed-up over float32 (update, rollout, projected run): " + "; ".join(
+            f"{a} " + " ".join(f"{f / b:.2f}x" for f, b in zip(times[a, "float32"], times[a, "bfloat16"]))
+            for a in args.algos))
 
 
 if __name__ == "__main__":

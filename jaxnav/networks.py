@@ -15,12 +15,20 @@ Every network input is a window ``(B, H, obs_dim)``, oldest row first (``jaxnav.
   ``sample_tanh_gaussian``.
 * ``TwinQ``: two independent MLPs 400-300 on ``[h, u]`` -> ``(B,)`` each.
 
+Precision (``precision`` on every module, ``HParams.precision``): ``"float32"`` is plain flax
+(``nn.Dense``, ``nn.OptimizedLSTMCell``). ``"bfloat16"`` multiplies bf16 inputs with float32
+accumulation (``bf16_matmul``) in the forward products and the input-gradient products, where
+this CPU's bf16 units are faster; parameters, activations, gate arithmetic and the weight
+gradients stay float32. The parameter tree is the same in both precisions, so a policy trained in
+one acts in the other.
+
 Backbone sharing (which params feed which head) is handled in ``jaxnav.agents.common``.
 """
 
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Optional, Sequence, Tuple
 
 import flax.linen as nn
@@ -29,6 +37,68 @@ import jax.numpy as jnp
 
 LOG_STD_MIN = math.log(1e-3)
 LOG_STD_MAX = 2.0
+PRECISIONS = ("float32", "bfloat16")
+
+
+@jax.custom_vjp
+def bf16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
+    """``x (..., in) @ w (in, out)`` with bf16 inputs and float32 accumulation -> float32.
+
+    The custom VJP picks each product's precision by what the CPU does fast (bench/precision.py,
+    2-core Sapphire Rapids, jax 0.10.2): the input gradient ``dy @ w.T`` is bf16 like the forward
+    product, while the weight gradient ``x.T @ dy``, which contracts over the batch rows, is
+    slower in bf16 than in float32 in every layout tried, so it stays float32 (as exact as
+    float32 autodiff's)."""
+    return _bf16_dot(x, w.astype(jnp.bfloat16))
+
+
+def _bf16_dot(x, w_bf16):
+    return jax.lax.dot_general(x.astype(w_bf16.dtype), w_bf16, (((x.ndim - 1,), (0,)), ((), ())),
+                               preferred_element_type=jnp.float32)
+
+
+def _bf16_matmul_fwd(x, w):
+    w_bf16 = w.astype(jnp.bfloat16)
+    return _bf16_dot(x, w_bf16), (x, w_bf16)
+
+
+def _bf16_matmul_bwd(res, dy):
+    x, w_bf16 = res
+    return _bf16_dot_t(dy, w_bf16), _weight_grad(x, dy)
+
+
+def _bf16_dot_t(dy, w_bf16):
+    """``dy (..., out) @ w.T`` in bf16 with float32 accumulation (contracting both last axes)."""
+    return jax.lax.dot_general(dy.astype(w_bf16.dtype), w_bf16, (((dy.ndim - 1,), (1,)), ((), ())),
+                               preferred_element_type=jnp.float32)
+
+
+def _weight_grad(x, dy):
+    """``sum over rows of x (..., in) outer dy (..., out)`` -> ``(in, out)``, in float32."""
+    rows = tuple(range(x.ndim - 1))
+    return jax.lax.dot_general(x, dy, ((rows, rows), ((), ())))
+
+
+bf16_matmul.defvjp(_bf16_matmul_fwd, _bf16_matmul_bwd)
+
+
+def _bf16_dot_general(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
+    """``nn.Dense``'s ``dot_general`` hook: its one contraction, as ``bf16_matmul``."""
+    if dimension_numbers != (((lhs.ndim - 1,), (0,)), ((), ())):
+        raise NotImplementedError(f"bf16_matmul serves Dense's contraction only, got {dimension_numbers}")
+    return bf16_matmul(lhs, rhs)
+
+
+def check_precision(precision: str) -> str:
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision={precision!r} is unknown; allowed: {', '.join(PRECISIONS)}")
+    return precision
+
+
+def dense(width: int, precision: str = "float32", **kwargs) -> nn.Dense:
+    """``nn.Dense`` (float32), or the same layer and parameters multiplying in bf16."""
+    hook = _bf16_dot_general if check_precision(precision) == "bfloat16" else None
+    return nn.Dense(width, dot_general=hook, **kwargs)
 
 
 def orthogonal_init(key: jax.Array, shape: Sequence[int], dtype=jnp.float32) -> jax.Array:
@@ -67,14 +137,109 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out_dim: Optional[int] = None
     negative_slope: float = 0.01
+    precision: str = "float32"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        for width in self.hidden:
-            x = nn.leaky_relu(nn.Dense(width)(x), self.negative_slope)
+        for i, width in enumerate(self.hidden):
+            x = nn.leaky_relu(dense(width, self.precision, name=f"Dense_{i}")(x), self.negative_slope)
         if self.out_dim is not None:
-            x = nn.Dense(self.out_dim)(x)
+            x = dense(self.out_dim, self.precision, name=f"Dense_{len(self.hidden)}")(x)
         return x
+
+
+class _GateKernel(nn.Module):
+    """One gate's parameters, named and initialised as in ``nn.OptimizedLSTMCell``."""
+
+    features: int
+    use_bias: bool
+    kernel_init: callable
+
+    @nn.compact
+    def __call__(self, in_dim: int):
+        kernel = self.param("kernel", self.kernel_init, (in_dim, self.features))
+        return kernel, (self.param("bias", nn.initializers.zeros_init(), (self.features,)) if self.use_bias else None)
+
+
+class BF16LSTM(nn.Module):
+    """``nn.RNN(nn.OptimizedLSTMCell)`` from a zero carry, same parameters, multiplying in bf16:
+    ``seq (B, H, F) -> final hidden state (B, features)``.
+
+    The input projection of all H rows is one product before the loop (it does not depend on
+    the carry); the loop multiplies only the carry by the recurrent kernel. Gates in float32;
+    the backward pass is ``lstm_final_state``'s."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, seq: jax.Array) -> jax.Array:
+        gates = "ifgo"  # OptimizedLSTMCell's order in its fused kernel
+        wi = jnp.concatenate([_GateKernel(self.features, False, nn.initializers.lecun_normal(), name=f"i{g}")(seq.shape[-1])[0]
+                              for g in gates], axis=-1)
+        wh, bh = zip(*(_GateKernel(self.features, True, orthogonal_init, name=f"h{g}")(self.features) for g in gates))
+        wh, bh = jnp.concatenate(wh, axis=-1), jnp.concatenate(bh, axis=-1)
+        return lstm_final_state(seq, wi, wh, bh)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4,))
+def lstm_final_state(seq: jax.Array, wi: jax.Array, wh: jax.Array, b: jax.Array, dtype=jnp.bfloat16) -> jax.Array:
+    """Final hidden state ``(B, F)`` of an LSTM (gates i, f, g, o; zero initial carry) over
+    ``seq (B, H, D)``, kernels ``wi (D, 4F)``, ``wh (F, 4F)``, bias ``b (4F,)``, multiplying in
+    ``dtype`` (default bf16) with float32 accumulation (``float32``: the VJP's math checked exactly).
+
+    A hand-written VJP, because autodiff of the step loop does three products per step in its
+    backward loop, each too small to keep the CPU busy. Here the backward loop does one
+    (``dz @ wh.T``, the only product the recurrence needs) and keeps every step's gate gradient
+    ``dz``; the weight and input gradients are then three large products over all H steps at
+    once."""
+    return _lstm_forward(seq, wi, wh, b, dtype)[0]
+
+
+def _lstm_forward(seq, wi, wh, b, dtype):
+    wh_bf16 = wh.astype(dtype)
+    zx = jnp.swapaxes(_bf16_dot(seq, wi.astype(dtype)) + b, 0, 1)  # (H, B, 4F)
+    F = wh.shape[0]
+    zero = jnp.zeros((seq.shape[0], F), jnp.float32)
+
+    def step(carry, z_in):
+        c, h = carry
+        z = z_in + _bf16_dot(h, wh_bf16)
+        i, f, o = (jax.nn.sigmoid(z[:, k * F:(k + 1) * F]) for k in (0, 1, 3))
+        g = jnp.tanh(z[:, 2 * F:3 * F])
+        c_new = f * c + i * g
+        h_new = o * jnp.tanh(c_new)
+        return (c_new, h_new), (jnp.concatenate([i, f, g, o], axis=-1), c, h, c_new)
+
+    (_, h), saved = jax.lax.scan(step, (zero, zero), zx)
+    return h, saved, wh_bf16
+
+
+def _lstm_fwd(seq, wi, wh, b, dtype):
+    h, saved, wh_bf16 = _lstm_forward(seq, wi, wh, b, dtype)
+    return h, (seq, wi, wh_bf16, saved)
+
+
+def _lstm_bwd(dtype, res, dh):
+    seq, wi, wh_bf16, (gates, c_prev, h_prev, c_now) = res  # gates (H, B, 4F); the rest (H, B, F)
+    F = dh.shape[-1]
+
+    def step(carry, xs):
+        dh, dc = carry
+        act, c0, c1 = xs
+        i, f, g, o = (act[:, k * F:(k + 1) * F] for k in range(4))
+        tc = jnp.tanh(c1)
+        dc = dc + dh * o * (1.0 - tc * tc)
+        dz = jnp.concatenate([dc * g * i * (1.0 - i), dc * c0 * f * (1.0 - f), dc * i * (1.0 - g * g),
+                              dh * tc * o * (1.0 - o)], axis=-1)
+        return (_bf16_dot_t(dz, wh_bf16), dc * f), dz
+
+    _, dz = jax.lax.scan(step, (dh, jnp.zeros_like(dh)), (gates, c_prev, c_now), reverse=True)
+    dz_rows = jnp.swapaxes(dz, 0, 1)  # (B, H, 4F), as seq
+    dseq = _bf16_dot_t(dz_rows, wi.astype(dtype))
+    return dseq, _weight_grad(seq, dz_rows), _weight_grad(h_prev, dz), dz.sum((0, 1))
+
+
+lstm_final_state.defvjp(_lstm_fwd, _lstm_bwd)
 
 
 class Backbone(nn.Module):
@@ -87,17 +252,20 @@ class Backbone(nn.Module):
     feature_sizes: Sequence[int] = (128, 64)
     lstm_size: int = 64
     negative_slope: float = 0.01
+    precision: str = "float32"
 
     @nn.compact
     def __call__(self, window: jax.Array) -> jax.Array:
         if window.ndim != 3:
             raise ValueError(f"window must be (B, H, obs_dim), got shape {window.shape}")
-        mlp = MLP(self.feature_sizes, None, self.negative_slope, name="feature_mlp")
+        mlp = MLP(self.feature_sizes, None, self.negative_slope, self.precision, name="feature_mlp")
         if not self.recurrent:
             return mlp(window[:, -1, :])  # current observation only
         b, h, d = window.shape
         rows = mlp(window.reshape(b * h, d))  # per-row features on the (B*H, obs_dim) reshape
         seq = rows.reshape(b, h, rows.shape[-1])  # (B, H, feature)
+        if self.precision == "bfloat16":
+            return BF16LSTM(self.lstm_size, name="lstm")(seq)
         cell = nn.OptimizedLSTMCell(self.lstm_size, recurrent_kernel_init=orthogonal_init, name="lstm")
         outputs = nn.RNN(cell)(seq)  # (B, H, lstm_size), zero initial carry
         return outputs[:, -1, :]  # final hidden state
@@ -109,10 +277,11 @@ class DeterministicActor(nn.Module):
     hidden: Sequence[int] = (400, 300)
     action_dim: int = 2
     negative_slope: float = 0.01
+    precision: str = "float32"
 
     @nn.compact
     def __call__(self, h: jax.Array) -> jax.Array:
-        return jnp.tanh(MLP(self.hidden, self.action_dim, self.negative_slope)(h))
+        return jnp.tanh(MLP(self.hidden, self.action_dim, self.negative_slope, self.precision, name="MLP_0")(h))
 
 
 class GaussianActor(nn.Module):
@@ -123,10 +292,11 @@ class GaussianActor(nn.Module):
     negative_slope: float = 0.01
     log_std_min: float = LOG_STD_MIN
     log_std_max: float = LOG_STD_MAX
+    precision: str = "float32"
 
     @nn.compact
     def __call__(self, h: jax.Array) -> Tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden, 2 * self.action_dim, self.negative_slope)(h)
+        out = MLP(self.hidden, 2 * self.action_dim, self.negative_slope, self.precision, name="MLP_0")(h)
         mean, log_std = jnp.split(out, 2, axis=-1)
         return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
 
@@ -136,12 +306,13 @@ class TwinQ(nn.Module):
 
     hidden: Sequence[int] = (400, 300)
     negative_slope: float = 0.01
+    precision: str = "float32"
 
     @nn.compact
     def __call__(self, h: jax.Array, u: jax.Array) -> Tuple[jax.Array, jax.Array]:
         x = jnp.concatenate([h, u], axis=-1)
-        q1 = MLP(self.hidden, 1, self.negative_slope, name="q1")(x)[..., 0]
-        q2 = MLP(self.hidden, 1, self.negative_slope, name="q2")(x)[..., 0]
+        q1 = MLP(self.hidden, 1, self.negative_slope, self.precision, name="q1")(x)[..., 0]
+        q2 = MLP(self.hidden, 1, self.negative_slope, self.precision, name="q2")(x)[..., 0]
         return q1, q2
 
 

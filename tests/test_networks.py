@@ -156,3 +156,106 @@ def test_primitive_scan_sees_jax_qr():
     # The check above would catch flax's default recurrent init.
     names = _primitives(jax.make_jaxpr(lambda k: jax.nn.initializers.orthogonal()(k, (8, 8)))(jax.random.PRNGKey(0)).jaxpr)
     assert names & LAPACK_QR
+
+
+# ------------------------------------------------------------------ bfloat16 precision
+# bf16 has an 8-bit mantissa (relative rounding 2^-9 per input); products accumulate in float32,
+# so outputs and gradients agree with float32 to about 1e-2 relative (measured: 3e-3 to 2.6e-2).
+BF16_RTOL = 5e-2
+
+
+def _rel(a, b):
+    return float(jnp.linalg.norm(a - b) / (jnp.linalg.norm(b) + 1e-30))
+
+
+def test_bf16_matmul_and_its_vjp_match_float32():
+    kx, kw, kd = jax.random.split(jax.random.PRNGKey(3), 3)
+    x, w = jax.random.normal(kx, (7, 33, 50)), jax.random.normal(kw, (50, 20))
+    dy = jax.random.normal(kd, (7, 33, 20))
+    y, vjp = jax.vjp(networks.bf16_matmul, x, w)
+    y32, vjp32 = jax.vjp(lambda x, w: x @ w, x, w)
+    assert y.dtype == jnp.float32 and _rel(y, y32) < BF16_RTOL
+    dx, dw = vjp(dy)
+    dx32, dw32 = vjp32(dy)
+    assert _rel(dx, dx32) < BF16_RTOL
+    np.testing.assert_allclose(dw, dw32, rtol=1e-5, atol=1e-4)  # the weight gradient is float32
+    # bf16 really rounds: the product differs from float32's (so the check above is not vacuous)
+    assert _rel(y, y32) > 1e-4
+
+
+def test_bf16_lstm_matches_flax_lstm_forward_and_gradients():
+    """`BF16LSTM` with `lstm_final_state`'s hand-written VJP against flax's OptimizedLSTMCell under
+    autodiff, the same parameters: a wrong term in the VJP gives O(1) errors, rounding 1e-2."""
+    bb32, bb16 = networks.Backbone(), networks.Backbone(precision="bfloat16")
+    window = jax.random.uniform(jax.random.PRNGKey(0), (16, 20, 23))
+    params = bb32.init(jax.random.PRNGKey(1), window)
+    assert jax.tree.structure(params) == jax.tree.structure(bb16.init(jax.random.PRNGKey(1), window))
+    probe = jax.random.normal(jax.random.PRNGKey(2), (16, 64))
+    loss = lambda bb: (lambda p, w: jnp.sum(jnp.tanh(bb.apply(p, w)) * probe))
+    h32, h16 = bb32.apply(params, window), bb16.apply(params, window)
+    assert _rel(h16, h32) < BF16_RTOL and _rel(h16, h32) > 1e-5
+    g32 = jax.grad(loss(bb32), argnums=(0, 1))(params, window)
+    g16 = jax.grad(loss(bb16), argnums=(0, 1))(params, window)
+    errors = jax.tree.map(_rel, g16, g32)
+    worst = max(jax.tree.leaves(errors))
+    # Rounding compounds through the 20 backward steps and the feature MLP below: the window's
+    # gradient and the first feature layer's are the furthest from float32 (measured 6-8%).
+    assert worst < 0.15, errors
+    lstm = errors[0]["params"]["lstm"]
+    assert max(jax.tree.leaves(lstm)) < BF16_RTOL, lstm
+
+
+def test_lstm_vjp_is_exact_in_float32():
+    """The hand-written VJP of `lstm_final_state`, multiplying in float32, is autodiff's gradient
+    of the same forward pass (flax's cell) to float32 rounding: the math, without bf16's noise."""
+    F, D, B, H = 8, 5, 3, 6
+    ks = jax.random.split(jax.random.PRNGKey(4), 5)
+    seq = jax.random.normal(ks[0], (B, H, D))
+    wi, wh = 0.5 * jax.random.normal(ks[1], (D, 4 * F)), 0.5 * jax.random.normal(ks[2], (F, 4 * F))
+    b, probe = 0.1 * jax.random.normal(ks[3], (4 * F,)), jax.random.normal(ks[4], (B, F))
+    cell = nn.OptimizedLSTMCell(F)
+    split = lambda w: dict(zip("ifgo", jnp.split(w, 4, axis=-1)))
+    params = {"params": {**{f"i{g}": {"kernel": k} for g, k in split(wi).items()},
+                         **{f"h{g}": {"kernel": k, "bias": c} for (g, k), c in zip(split(wh).items(), split(b).values())}}}
+
+    def reference(seq, wi, wh, b):
+        p = {"params": {**{f"i{g}": {"kernel": k} for g, k in split(wi).items()},
+                        **{f"h{g}": {"kernel": k, "bias": c} for (g, k), c in zip(split(wh).items(), split(b).values())}}}
+        carry = (jnp.zeros((B, F)), jnp.zeros((B, F)))
+        for t in range(H):
+            carry, _ = cell.apply(p, carry, seq[:, t])
+        return carry[1]
+
+    assert jax.tree.structure(params) == jax.tree.structure(cell.init(jax.random.PRNGKey(0), (jnp.zeros((B, F)),) * 2, seq[:, 0]))
+    ours = lambda *a: jnp.sum(networks.lstm_final_state(*a, jnp.float32) * probe)
+    ref = lambda *a: jnp.sum(reference(*a) * probe)
+    np.testing.assert_allclose(networks.lstm_final_state(seq, wi, wh, b, jnp.float32), reference(seq, wi, wh, b), rtol=1e-5, atol=1e-6)
+    for g, r in zip(jax.grad(ours, argnums=(0, 1, 2, 3))(seq, wi, wh, b), jax.grad(ref, argnums=(0, 1, 2, 3))(seq, wi, wh, b)):
+        np.testing.assert_allclose(g, r, rtol=1e-4, atol=1e-6)
+
+
+def test_bf16_agents_same_init_and_close_gradients():
+    from jaxnav.agents import common
+    for algo in ("tao_td3", "sac"):
+        hp = common.HParams(algorithm=algo)
+        hb = hp.replace(precision="bfloat16")
+        p32, p16 = common.init_params(jax.random.PRNGKey(0), hp), common.init_params(jax.random.PRNGKey(0), hb)
+        assert jax.tree.all(jax.tree.map(lambda a, b: bool((a == b).all()), p32, p16))
+        window = jax.random.uniform(jax.random.PRNGKey(1), (32, hp.history, hp.obs_dim))
+        u = jax.random.uniform(jax.random.PRNGKey(2), (32, 2), minval=-1, maxval=1)
+
+        def loss(params, hp):
+            h = common.critic_features(params["critic"], window, hp)
+            q1, q2 = common.q_values(params["critic"], h, u, hp)
+            return jnp.mean(q1 ** 2 + q2 ** 2)
+
+        g32, g16 = jax.grad(loss)(p32, hp), jax.grad(loss)(p32, hb)
+        assert max(jax.tree.leaves(jax.tree.map(_rel, g16, g32))) < BF16_RTOL
+
+
+def test_unknown_precision_is_a_clear_error():
+    from jaxnav.agents import common
+    with pytest.raises(ValueError, match="precision='float16' is unknown; allowed: float32, bfloat16"):
+        common.HParams(precision="float16")
+    with pytest.raises(ValueError, match="precision"):
+        networks.MLP((4,), precision="fp8").init(jax.random.PRNGKey(0), jnp.zeros((1, 3)))

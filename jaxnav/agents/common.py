@@ -71,6 +71,8 @@ class HParams:
     lstm_size: int = _static(64, "LSTM hidden size (ours)")
     head_sizes: Tuple[int, ...] = _static((400, 300), "actor and critic head MLPs (paper)")
     negative_slope: float = _static(0.01, "LeakyReLU slope (ours: flax default)")
+    precision: str = _static("float32", "matmul inputs: 'float32', or 'bfloat16' with float32 accumulation, params, "
+                             "losses, replay and env (ours, issue 12; see networks.bf16_matmul)")
     # --- Table III, common
     actor_lr: float = _tunable(1e-4, "actor learning rate (paper)")
     critic_lr: float = _tunable(1e-4, "critic learning rate (paper)")
@@ -206,6 +208,7 @@ def _validate(hp: HParams) -> None:
 
     choice("algorithm", ALGORITHMS)
     choice("backbone", BACKBONES)
+    choice("precision", networks.PRECISIONS)
     for name in (
         "obs_dim", "action_dim", "history", "lstm_size", "batch_size", "replay_capacity",
         "critic_updates", "actor_updates", "max_episode_steps",
@@ -261,20 +264,21 @@ class AgentState:
 # ------------------------------------------------------------------ modules
 
 
-def backbone_module(hp: HParams) -> networks.Backbone:
-    return networks.Backbone(hp.recurrent, hp.feature_sizes, hp.lstm_size, hp.negative_slope)
+# `precision` overrides hp.precision: parameters are made by the float32 modules in either
+# precision (the same tree, the same initial values; only the arithmetic differs).
+def backbone_module(hp: HParams, precision: str | None = None) -> networks.Backbone:
+    return networks.Backbone(hp.recurrent, hp.feature_sizes, hp.lstm_size, hp.negative_slope, precision or hp.precision)
 
 
-def actor_module(hp: HParams):
+def actor_module(hp: HParams, precision: str | None = None):
     if hp.is_sac:
-        return networks.GaussianActor(
-            hp.head_sizes, hp.action_dim, hp.negative_slope, hp.log_std_min, hp.log_std_max
-        )
-    return networks.DeterministicActor(hp.head_sizes, hp.action_dim, hp.negative_slope)
+        return networks.GaussianActor(hp.head_sizes, hp.action_dim, hp.negative_slope, hp.log_std_min,
+                                      hp.log_std_max, precision or hp.precision)
+    return networks.DeterministicActor(hp.head_sizes, hp.action_dim, hp.negative_slope, precision or hp.precision)
 
 
-def critic_module(hp: HParams) -> networks.TwinQ:
-    return networks.TwinQ(hp.head_sizes, hp.negative_slope)
+def critic_module(hp: HParams, precision: str | None = None) -> networks.TwinQ:
+    return networks.TwinQ(hp.head_sizes, hp.negative_slope, precision or hp.precision)
 
 
 def feature_dim(hp: HParams) -> int:
@@ -288,16 +292,16 @@ def dummy_window(hp: HParams) -> jax.Array:
 
 def init_params(key: jax.Array, hp: HParams) -> dict:
     k_bb, k_abb, k_actor, k_q = jax.random.split(key, 4)
-    bb = backbone_module(hp)
+    bb = backbone_module(hp, "float32")
     window = dummy_window(hp)
     critic_bb = bb.init(k_bb, window)
     h = jnp.zeros((1, feature_dim(hp)), jnp.float32)
     params = {
         "critic": {
             "backbone": critic_bb,
-            "q": critic_module(hp).init(k_q, h, jnp.zeros((1, hp.action_dim))),
+            "q": critic_module(hp, "float32").init(k_q, h, jnp.zeros((1, hp.action_dim))),
         },
-        "actor": {"head": actor_module(hp).init(k_actor, h)},
+        "actor": {"head": actor_module(hp, "float32").init(k_actor, h)},
     }
     if hp.backbone == "separate":
         params["actor"]["backbone"] = bb.init(k_abb, window)
