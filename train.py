@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="run folder (default results/runs/ALGO-TIMESTAMP)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--eval-every", type=int, default=100, help="episodes between evaluations (paper: 100)")
+    p.add_argument("--chunk-episodes", type=int, default=None,
+                   help="episodes per compiled program, its evaluations inside, a checkpoint after each (a multiple "
+                        "of --eval-every; default: the largest multiple up to 1,000); results do not depend on it")
     p.add_argument("--eval-episodes", type=int, default=30, help="maps per evaluation (paper: 30)")
     p.add_argument("--seed", type=int, default=0, help="base PRNG seed; seed i uses fold_in(PRNGKey(SEED), i) (default: 0)")
     p.add_argument("--sweep", nargs="+", default=None, metavar="NAME=V1,V2",
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 out = args.out if len(algos) == 1 else os.path.join(args.out, algo)
             config = RunConfig(algorithm=algo, seeds=args.seeds, episodes=args.episodes, env=args.env,
-                               eval_every=args.eval_every, eval_episodes=args.eval_episodes, seed=args.seed,
+                               eval_every=args.eval_every, chunk_episodes=args.chunk_episodes, eval_episodes=args.eval_episodes, seed=args.seed,
                                hp=overrides, sweep=sweep)
             config.validate()
             runs.append((config, out))

@@ -1,4 +1,9 @@
-"""The host side of training: chunks of jitted episodes, evaluation, logs, checkpoints, export.
+"""The host side of training: programs of many episodes with their evaluations inside, logs,
+checkpoints, export.
+
+Each compiled program (`Run.train_and_evaluate`) runs `chunk_episodes` episodes (default 1,000)
+as blocks of `eval_every` episodes, each followed by its evaluation, and prints the progress line
+from inside (`jax.debug.callback`); the host then writes the CSV rows and a checkpoint.
 
 `run(config, out_dir, resume)` is what `train.py` calls. The run folder holds
 `config.json`, `metrics.csv` (one row per seed per evaluation), `train_log.csv` (per chunk,
@@ -26,6 +31,8 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 import jaxnav
+from jax.sharding import NamedSharding, PartitionSpec
+
 from jaxnav import agents, distributed, evaluation, scenarios, training
 
 
@@ -38,6 +45,7 @@ class RunConfig:
     episodes: int = 10_000  # per seed (paper)
     env: str = "training"  # a bare name means the latest world version; stored versioned
     eval_every: int = 100  # episodes between evaluations (paper)
+    chunk_episodes: int | None = None  # episodes per compiled program (evaluations inside); None: the multiple of eval_every nearest 1,000 from below
     eval_episodes: int = 30  # random `training` maps per evaluation (paper)
     seed: int = 0  # base seed; seed i uses fold_in(PRNGKey(seed), i)
     hp: dict = dataclasses.field(default_factory=dict)  # HParams overrides
@@ -58,6 +66,14 @@ class RunConfig:
         return len(self.settings()) * self.seeds
 
     @property
+    def chunk_size(self) -> int:
+        """Episodes per compiled program: `chunk_episodes`, by default the largest multiple of
+        `eval_every` up to 1,000 (at least one evaluation)."""
+        if self.chunk_episodes is not None:
+            return self.chunk_episodes
+        return max(1, 1000 // self.eval_every) * self.eval_every
+
+    @property
     def world(self) -> str:
         return scenarios.split_name(self.env)[1]
 
@@ -74,6 +90,9 @@ class RunConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.chunk_episodes is not None and (isinstance(self.chunk_episodes, bool) or not isinstance(self.chunk_episodes, int)
+                                                or self.chunk_episodes < 1 or self.chunk_episodes % self.eval_every):
+            raise ValueError(f"chunk_episodes must be a positive multiple of eval_every ({self.eval_every}), got {self.chunk_episodes!r}")
         self.hparams()  # raises on bad hyperparameters
         self._validate_sweep()
 
@@ -140,6 +159,39 @@ class Run:
         self._init = jax.jit(each(tr.init))
         self._chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp), static_argnums=1)
         self.evaluate = jax.jit(each(tr.evaluate))
+        self._blocks = jax.jit(self._train_and_evaluate, static_argnums=(3, 4))
+        self.progress = None  # called by the program after each evaluation (see `run`)
+
+    def _train_and_evaluate(self, ts, hp, keys, blocks: int, block: int):
+        """`blocks` x (`block` episodes, then an evaluation on keys[b]) in one program; after each
+        evaluation the host's `progress` sees the rows' mean rates (no host round trip)."""
+        each = lambda fn, *specs: training.on_each_device(jax.vmap(fn), self.sharding, *specs)
+        tr, seeds = self.trainer, self.config.seeds
+        chunk = each(lambda ts, hp: tr.train_chunk(ts, block, hp))
+        evaluate = each(tr.evaluate)
+
+        def one(ts, key):
+            ts, log = chunk(ts, hp)
+            ev = evaluate(ts.agent.params, key)
+            summary = {k: v.mean() for k, v in ev.items()}
+            summary["goal_by_config"] = ev["goal_rate"].reshape(-1, seeds).mean(1)
+            jax.debug.callback(self._report, ts.episode.min(), summary)
+            return ts, (log, ev)
+
+        ts, (log, ev) = jax.lax.scan(one, ts, keys)
+        # log: (blocks, rows, block) -> (rows, blocks * block), as `chunk` gives it
+        return ts, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1).reshape(x.shape[1], -1), log), ev
+
+    def _report(self, episode, summary):
+        if self.progress is not None:
+            self.progress(int(episode), {k: np.asarray(v) for k, v in summary.items()})
+
+    def train_and_evaluate(self, ts: training.TrainState, first_episode: int, blocks: int, block: int):
+        """From episode `first_episode`: `blocks` x (`block` episodes, evaluation) in one program
+        -> ts, log {name: (rows, blocks * block)}, evaluations {name: (blocks, rows)}."""
+        keys = jnp.stack([self.eval_keys(first_episode + (b + 1) * block) for b in range(blocks)])
+        keys = distributed.place(keys, NamedSharding(self.sharding.mesh, PartitionSpec(None, *self.sharding.spec)))
+        return self._blocks(ts, self.row_hp, keys, blocks, block)
 
     def shard(self, tree):
         """Place every leaf's seed axis on the devices (jit keeps the placement); every process
@@ -154,9 +206,10 @@ class Run:
         return self._chunk(ts, num_episodes, self.row_hp)
 
     def eval_keys(self, episode: int) -> jax.Array:
-        # Same maps for every row at a given evaluation, independent of the training keys.
+        """(rows, 2), on the host: the same maps for every row at a given evaluation, independent
+        of the training keys."""
         key = jax.random.fold_in(jax.random.PRNGKey(10_000 + self.config.seed), episode)
-        return self.shard(jnp.broadcast_to(key, (self.config.rows, *key.shape)))
+        return jnp.broadcast_to(key, (self.config.rows, *key.shape))
 
     def row_tags(self) -> list[dict]:
         """Per row, what its CSV rows start with after `episode`: the configuration (sweeps
@@ -248,6 +301,19 @@ def _append_csv(path: str, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+def _next_chunk(config: RunConfig, done: int) -> tuple[int, int]:
+    """(blocks, block) of the next program from episode `done`: whole `eval_every` blocks up to
+    the next multiple of `config.chunk_size` (or the end); a block that ends an evaluation interval
+    cut short (the last of an odd total, or after a resume of a run whose total was extended)
+    runs alone, so that every program holds blocks of one size."""
+    to_eval = config.eval_every - done % config.eval_every
+    left = config.episodes - done
+    if to_eval != config.eval_every or left < config.eval_every:
+        return 1, min(to_eval, left)
+    end = min((done // config.chunk_size + 1) * config.chunk_size, config.episodes)
+    return (end - done) // config.eval_every, config.eval_every
+
+
 def _check_finite(log: dict, first_episode: int, tags: list[dict]) -> None:
     """Raise with the first episode and seed (and configuration) whose loss is not finite."""
     for name in ("critic_loss", "actor_loss"):
@@ -272,8 +338,9 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     if resume and os.path.exists(cfg_path):
         with open(cfg_path) as f:
             saved = RunConfig.from_json(json.load(f)).to_json()
-        saved_cmp = {k: v for k, v in saved.items() if k != "episodes"}
-        mine = {k: v for k, v in json.loads(json.dumps(config.to_json())).items() if k != "episodes"}
+        free = ("episodes", "chunk_episodes")  # neither changes what the episodes so far were
+        saved_cmp = {k: v for k, v in saved.items() if k not in free}
+        mine = {k: v for k, v in json.loads(json.dumps(config.to_json())).items() if k not in free}
         if saved_cmp != mine:
             diff = sorted(k for k in set(saved_cmp) | set(mine) if saved_cmp.get(k) != mine.get(k))
             raise ValueError(f"--resume: {out_dir} was trained with other settings (differ: {', '.join(diff)})")
@@ -316,26 +383,35 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         + (" (--resume: no checkpoint yet, starting at episode 0)" if requested_resume and not resume else ""))
     tags = runner.row_tags()
     t_start, done_start = time.time(), done
-    while done < config.episodes:
-        n = min(config.eval_every - done % config.eval_every, config.episodes - done)
-        # One compiled program per chunk size: eval_every, plus the remainders of odd totals.
-        ts, chunk = runner.chunk(ts, n)
-        chunk = distributed.to_host(chunk)
-        _check_finite(chunk, done, tags)
-        done += n
-        ev = distributed.to_host(runner.evaluate(ts.agent.params, runner.eval_keys(done)))
-        if main:
-            _append_csv(os.path.join(out_dir, "metrics.csv"), [
-                {"episode": done, **tag, **{k: float(v[r]) for k, v in ev.items()}} for r, tag in enumerate(tags)])
-            _append_csv(os.path.join(out_dir, "train_log.csv"), [
-                {"episode": done, **tag, **{k: float(np.mean(v[r])) for k, v in chunk.items()}} for r, tag in enumerate(tags)])
-        save_checkpoint(out_dir, ts)
-        rate = (done - done_start) / (time.time() - t_start)
-        eta = (config.episodes - done) / max(rate, 1e-9)
-        per_config = ev["goal_rate"].reshape(-1, config.seeds).mean(1)
-        log(f"episode {done:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
-            f"eval goal {ev['goal_rate'].mean():.2f} collision {ev['collision_rate'].mean():.2f} "
-            f"timeout {ev['timeout_rate'].mean():.2f} return {ev['return'].mean():8.1f}"
-            + (f"  goal by config {' '.join(f'{g:.2f}' for g in per_config)}" if config.sweep else ""), flush=True)
+
+    def progress(episode, summary):  # printed from inside the program after each evaluation
+        rate = (episode - done_start) / (time.time() - t_start)
+        eta = (config.episodes - episode) / max(rate, 1e-9)
+        log(f"episode {episode:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
+            f"eval goal {summary['goal_rate']:.2f} collision {summary['collision_rate']:.2f} "
+            f"timeout {summary['timeout_rate']:.2f} return {summary['return']:8.1f}"
+            + (f"  goal by config {' '.join(f'{g:.2f}' for g in summary['goal_by_config'])}" if config.sweep else ""), flush=True)
+
+    runner.progress = progress
+    try:
+        while done < config.episodes:
+            blocks, block = _next_chunk(config, done)
+            ts_next, chunk, ev = runner.train_and_evaluate(ts, done, blocks, block)
+            chunk, ev = distributed.to_host(chunk), distributed.to_host(ev)
+            _check_finite(chunk, done, tags)  # before anything of this chunk is kept
+            ts = ts_next
+            for b in range(blocks):
+                episode = done + (b + 1) * block
+                logged = slice(b * block, (b + 1) * block)
+                if main:
+                    _append_csv(os.path.join(out_dir, "metrics.csv"), [
+                        {"episode": episode, **tag, **{k: float(v[b, r]) for k, v in ev.items()}} for r, tag in enumerate(tags)])
+                    _append_csv(os.path.join(out_dir, "train_log.csv"), [
+                        {"episode": episode, **tag, **{k: float(np.mean(v[r, logged])) for k, v in chunk.items()}}
+                        for r, tag in enumerate(tags)])
+            done += blocks * block
+            save_checkpoint(out_dir, ts)
+    finally:
+        runner.progress = None
     export_policy(os.path.join(out_dir, "policy"), config, ts)
     return ts

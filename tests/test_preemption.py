@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["--algo", "td3", "--seeds", "2", "--episodes", "8", "--eval-every", "2", "--eval-episodes", "2",
+TINY = ["--algo", "td3", "--seeds", "2", "--episodes", "8", "--eval-every", "2", "--chunk-episodes", "2", "--eval-episodes", "2",
         "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000"]
 
 # train.py, with save_checkpoint made to die by SIGKILL at its DIE_AT-th call, at stage DIE_STAGE:

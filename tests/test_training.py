@@ -168,21 +168,51 @@ def test_seed_axis_sharded_over_two_devices_equals_one_device():
 def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path):
     from jaxnav.experiment import load_checkpoint
 
-    config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, eval_episodes=2, hp=TINY)
+    config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, chunk_episodes=2, eval_episodes=2, hp=TINY)
     runner = Run(config)
-    real_chunk, calls = runner.chunk, []
+    real_chunk, calls = runner.train_and_evaluate, []
 
-    def chunk_with_nan_in_second(ts, n):  # a loss going NaN in episode 4 (2nd of chunk 2), seed 1
-        ts, log = real_chunk(ts, n)
-        calls.append(n)
+    def chunk_with_nan_in_second(ts, first, blocks, block):  # a loss going NaN in episode 4 (2nd of chunk 2), seed 1
+        ts, log, ev = real_chunk(ts, first, blocks, block)
+        calls.append(first)
         if len(calls) == 2:
             log = {**log, "critic_loss": log["critic_loss"].at[1, 1].set(jnp.nan)}
-        return ts, log
+        return ts, log, ev
 
-    runner.chunk = chunk_with_nan_in_second
+    runner.train_and_evaluate = chunk_with_nan_in_second
     with pytest.raises(FloatingPointError, match="critic_loss is not finite at episode 4, seed 1"):
         run(config, str(tmp_path), log=lambda *a, **k: None, runner=runner)
     assert not os.path.exists(tmp_path / "policy")
     saved = load_checkpoint(str(tmp_path), runner.initial_state())
     assert int(saved.episode[0]) == 2  # the last good chunk's checkpoint, not the poisoned one
     assert open(tmp_path / "metrics.csv").read().count("\n") == 1 + 2  # header + 2 seeds at episode 2
+
+
+def test_evaluations_inside_the_program_give_the_same_run_whatever_the_chunk(tmp_path):
+    """A run's results do not depend on how many episodes (and evaluations) one program holds: one
+    evaluation per program, all of them in one, and a stop-and-resume between programs of a third
+    size give the same CSVs and final state; every evaluation prints its progress line, from
+    inside the program, in order."""
+    base = dict(algorithm="td3", seeds=2, episodes=7, eval_every=2, eval_episodes=2, hp=TINY)
+    outputs = {}
+    for name, chunk in [("per_eval", 2), ("one_program", None), ("resumed", 4)]:
+        config = RunConfig(**base, chunk_episodes=chunk)
+        lines = []
+        out = str(tmp_path / name)
+        if name == "resumed":  # stopped after its first program (4 episodes), resumed with another chunk
+            run(RunConfig(**{**base, "episodes": 4}, chunk_episodes=4), out, log=lambda *a, **k: None)
+            config = RunConfig(**base, chunk_episodes=6)
+            ts = run(config, out, resume=True, log=lambda m, **k: lines.append(m))
+        else:
+            ts = run(config, out, log=lambda m, **k: lines.append(m))
+        progress = [int(m.split()[1].split("/")[0]) for m in lines if m.startswith("episode")]
+        assert progress == ([6, 7] if name == "resumed" else [2, 4, 6, 7]), lines
+        outputs[name] = (ts, *(open(os.path.join(out, f)).read() for f in ("metrics.csv", "train_log.csv")))
+    ref = outputs["per_eval"]
+    assert ref[1].count("\n") == 1 + 4 * 2  # header + 4 evaluations x 2 seeds
+    for name in ("one_program", "resumed"):
+        assert outputs[name][1:] == ref[1:], name
+        jax.tree.map(np.testing.assert_array_equal, outputs[name][0], ref[0])
+    assert [RunConfig(eval_every=e).chunk_size for e in (100, 300, 2000)] == [1000, 900, 2000]
+    with pytest.raises(ValueError, match=r"chunk_episodes must be a positive multiple of eval_every \(100\), got 250"):
+        RunConfig(chunk_episodes=250).validate()
