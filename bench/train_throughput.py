@@ -9,7 +9,8 @@ seed's episode has ended), of one episode's updates (10 critic + 5 actor, all se
 projected wall-clock of the 10,000-episode run, and the matmul FLOP/s of the update (counted from
 its jaxpr, loops included; see `matmul_flops`) against a float32 matmul peak measured in the same
 process. Each precision (`HParams.precision`) is timed back to back in the same process; the last
-line is the bfloat16 / float32 speed-up of the updates, the rollout and the projected run.
+line is the bfloat16 / float32 speed-up of the updates and of the rollout per step (the two
+precisions' policies act differently, so their episodes differ in length).
 """
 from __future__ import annotations
 
@@ -109,13 +110,13 @@ def main() -> None:
         t_upd = median_time(upd, ts.agent, ts.replay, keys, repeats=args.repeats)
         flops = matmul_flops(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)), ts.agent, ts.replay, keys)
         projected = (t_roll + t_upd) * args.episodes / 60
-        times[algo, precision] = (t_roll, t_upd, projected)
+        times[algo, precision] = (t_upd, t_roll / steps)  # rollouts compared per step: episodes differ
         print(f"{algo:>8} {precision:>9} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
               f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
     mem = replay.replay_nbytes(n_seeds=10)
     print(f"# replay memory, 10 TAO-TD3 seeds at capacity: {mem}")
     if {"float32", "bfloat16"} <= set(args.precisions):
-        print("bfloat16 speed-up over float32 (update, rollout, projected run): " + "; ".join(
+        print("bfloat16 speed-up over float32 (updates, rollout per step): " + "; ".join(
             f"{a} " + " ".join(f"{f / b:.2f}x" for f, b in zip(times[a, "float32"], times[a, "bfloat16"]))
             for a in args.algos))
 

@@ -170,6 +170,7 @@ class BF16LSTM(nn.Module):
     the backward pass is ``lstm_final_state``'s."""
 
     features: int
+    dtype: object = jnp.bfloat16
 
     @nn.compact
     def __call__(self, seq: jax.Array) -> jax.Array:
@@ -178,7 +179,7 @@ class BF16LSTM(nn.Module):
                               for g in gates], axis=-1)
         wh, bh = zip(*(_GateKernel(self.features, True, orthogonal_init, name=f"h{g}")(self.features) for g in gates))
         wh, bh = jnp.concatenate(wh, axis=-1), jnp.concatenate(bh, axis=-1)
-        return lstm_final_state(seq, wi, wh, bh)
+        return lstm_final_state(seq, wi, wh, bh, self.dtype)
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(4,))
@@ -196,21 +197,29 @@ def lstm_final_state(seq: jax.Array, wi: jax.Array, wh: jax.Array, b: jax.Array,
 
 
 def _lstm_forward(seq, wi, wh, b, dtype):
-    wh_bf16 = wh.astype(dtype)
-    zx = jnp.swapaxes(_bf16_dot(seq, wi.astype(dtype)) + b, 0, 1)  # (H, B, 4F)
+    wh_bf16, wi_low = wh.astype(dtype), wi.astype(dtype)
     F = wh.shape[0]
     zero = jnp.zeros((seq.shape[0], F), jnp.float32)
+    if dtype == jnp.float32:
+        # flax's cell's own operations in its order, step by step, so that the forward pass (and
+        # acting) is nn.OptimizedLSTMCell's bit for bit
+        xs = jnp.swapaxes(seq, 0, 1)
+        pre = lambda h, x_t: (_bf16_dot(h, wh_bf16) + b) + _bf16_dot(x_t, wi_low)
+    else:
+        # the input projection of every step as one product before the loop
+        xs = jnp.swapaxes(_bf16_dot(seq, wi_low) + b, 0, 1)  # (H, B, 4F)
+        pre = lambda h, zx_t: zx_t + _bf16_dot(h, wh_bf16)
 
-    def step(carry, z_in):
+    def step(carry, x_t):
         c, h = carry
-        z = z_in + _bf16_dot(h, wh_bf16)
+        z = pre(h, x_t)
         i, f, o = (jax.nn.sigmoid(z[:, k * F:(k + 1) * F]) for k in (0, 1, 3))
         g = jnp.tanh(z[:, 2 * F:3 * F])
         c_new = f * c + i * g
         h_new = o * jnp.tanh(c_new)
         return (c_new, h_new), (jnp.concatenate([i, f, g, o], axis=-1), c, h, c_new)
 
-    (_, h), saved = jax.lax.scan(step, (zero, zero), zx)
+    (_, h), saved = jax.lax.scan(step, (zero, zero), xs)
     return h, saved, wh_bf16
 
 
