@@ -44,7 +44,7 @@ PRECISIONS = ("float32", "bfloat16")
 def bf16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
     """``x (..., in) @ w (in, out)`` with bf16 inputs and float32 accumulation -> float32.
 
-    The custom VJP picks each product's precision by what the CPU does fast (bench/precision.py,
+    The custom VJP picks each product's precision by what the CPU does fast (README, "Precision";
     2-core Sapphire Rapids, jax 0.10.2): the input gradient ``dy @ w.T`` is bf16 like the forward
     product, while the weight gradient ``x.T @ dy``, which contracts over the batch rows, is
     slower in bf16 than in float32 in every layout tried, so it stays float32 (as exact as
@@ -170,7 +170,6 @@ class BF16LSTM(nn.Module):
     the backward pass is ``lstm_final_state``'s."""
 
     features: int
-    dtype: object = jnp.bfloat16
 
     @nn.compact
     def __call__(self, seq: jax.Array) -> jax.Array:
@@ -179,7 +178,7 @@ class BF16LSTM(nn.Module):
                               for g in gates], axis=-1)
         wh, bh = zip(*(_GateKernel(self.features, True, orthogonal_init, name=f"h{g}")(self.features) for g in gates))
         wh, bh = jnp.concatenate(wh, axis=-1), jnp.concatenate(bh, axis=-1)
-        return lstm_final_state(seq, wi, wh, bh, self.dtype)
+        return lstm_final_state(seq, wi, wh, bh)
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(4,))
