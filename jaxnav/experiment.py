@@ -30,9 +30,9 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-import jaxnav
 from jax.sharding import NamedSharding, PartitionSpec
 
+import jaxnav
 from jaxnav import agents, distributed, evaluation, scenarios, training
 
 
@@ -154,19 +154,16 @@ class Run:
         # In-training evaluation on `training` of the run's own world version.
         _, eval_params = jaxnav.make(f"training-{config.world}", env=env)
         self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
-        each = lambda fn: training.on_each_device(jax.vmap(fn), self.sharding)  # devices never wait for each other
-        tr = self.trainer
+        each, tr = self._each, self.trainer
         self._init = jax.jit(each(tr.init))
         self._chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp), static_argnums=1)
-        self.evaluate = jax.jit(each(tr.evaluate))
         self._blocks = jax.jit(self._train_and_evaluate, static_argnums=(3, 4))
         self.progress = None  # called by the program after each evaluation (see `run`)
 
     def _train_and_evaluate(self, ts, hp, keys, blocks: int, block: int):
         """`blocks` x (`block` episodes, then an evaluation on keys[b]) in one program; after each
         evaluation the host's `progress` sees the rows' mean rates (no host round trip)."""
-        each = lambda fn, *specs: training.on_each_device(jax.vmap(fn), self.sharding, *specs)
-        tr, seeds = self.trainer, self.config.seeds
+        each, tr, seeds = self._each, self.trainer, self.config.seeds
         chunk = each(lambda ts, hp: tr.train_chunk(ts, block, hp))
         evaluate = each(tr.evaluate)
 
@@ -181,6 +178,10 @@ class Run:
         ts, (log, ev) = jax.lax.scan(one, ts, keys)
         # log: (blocks, rows, block) -> (rows, blocks * block), as `chunk` gives it
         return ts, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1).reshape(x.shape[1], -1), log), ev
+
+    def _each(self, fn):
+        """`fn` vmapped over rows, each device running its own rows (devices never wait for each other)."""
+        return training.on_each_device(jax.vmap(fn), self.sharding)
 
     def _report(self, episode, summary):
         if self.progress is not None:

@@ -216,7 +216,7 @@ def _lstm_forward(seq, wi, wh, b, dtype):
         g = jnp.tanh(z[:, 2 * F:3 * F])
         c_new = f * c + i * g
         h_new = o * jnp.tanh(c_new)
-        return (c_new, h_new), (jnp.concatenate([i, f, g, o], axis=-1), c, h, c_new)
+        return (c_new, h_new), (jnp.concatenate([i, f, g, o], axis=-1), h, c_new)
 
     (_, h), saved = jax.lax.scan(step, (zero, zero), xs)
     return h, saved, wh_bf16
@@ -228,7 +228,8 @@ def _lstm_fwd(seq, wi, wh, b, dtype):
 
 
 def _lstm_bwd(dtype, res, dh):
-    seq, wi, wh_bf16, (gates, c_prev, h_prev, c_now) = res  # gates (H, B, 4F); the rest (H, B, F)
+    seq, wi, wh_bf16, (gates, h_prev, c_now) = res  # gates (H, B, 4F); the rest (H, B, F)
+    c_prev = jnp.concatenate([jnp.zeros_like(c_now[:1]), c_now[:-1]])  # the carry each step started from
     F = dh.shape[-1]
 
     def step(carry, xs):
