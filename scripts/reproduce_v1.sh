@@ -32,3 +32,13 @@ python scripts/census.py --policies results/policies/v1 --algos tao_td3 td3 --en
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v1.json
 python scripts/report_tables.py --eval results/eval/v1/eval.json \
   --runs results/runs/v1/tao_td3 results/runs/v1/td3 > results/tables_v1.md
+
+# Fig. 3, 4 and 5 of the paper for world v1 (learning curves, Monte Carlo rates, trajectories).
+mkdir -p results/figures/v1
+python scripts/plot_learning_curves.py results/runs/v1/tao_td3 results/runs/v1/td3 --smooth 5 \
+  --out results/figures/v1/learning_curves.png
+python scripts/plot_eval.py results/eval/v1/eval.json --out results/figures/v1/monte_carlo.png
+for env in static2 static3 dynamic; do
+  python scripts/plot_trajectories.py --policies results/policies/v1 --algos tao_td3 td3 --env "$env-v1" \
+    --out "results/figures/v1/trajectories_$env.png"
+done
