@@ -18,6 +18,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 
 import jaxnav  # noqa: E402
+from jaxnav._jaxutil import threefry  # noqa: E402  (the environment's draws)
 from env_throughput import local_rollout  # noqa: E402
 from timing import median_time  # noqa: E402
 
@@ -44,7 +45,8 @@ def main() -> None:
     quiet = params.replace(sensor_noise=0.0)
     parts = {
         "sensor: ring casting": lambda k: jax.vmap(env.scan, in_axes=(None, 0, None))(k, turned(k), quiet).sum(),
-        "sensor: noise draws": lambda k: jax.random.normal(k, (B, env.num_beams)).sum(),
+        "sensor: noise draws": lambda k: jax.vmap(lambda kk: jax.random.normal(threefry(kk), (env.num_beams,)))(
+            jax.random.split(k, B)).sum(),
         "collision tests": lambda k: jax.vmap(env._collides, in_axes=(0, 0, None))(
             st.prev_pos, st.replace(pos=st.pos + 0.1 * jax.random.uniform(k)), params).sum(),
         "resets of the whole batch": lambda k: jax.vmap(env.reset_env, in_axes=(0, None))(jax.random.split(k, B), params)[0].sum(),

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxnav import autoreset, geometry, worlds
+from jaxnav._jaxutil import threefry
 from jaxnav.levels import Level
 from jaxnav.spaces import Box, Dict
 
@@ -280,7 +281,7 @@ class NavEnv:
 
     def _move_obstacles(self, key, state: EnvState, params: EnvParams):
         """Random walk of the dynamic obstacles, velocity kept in the box, reflected at the map edge."""
-        noise = params.dynamic_noise * jax.random.normal(key, state.velocity.shape)
+        noise = params.dynamic_noise * jax.random.normal(threefry(key), state.velocity.shape)
         vel = jnp.clip(state.velocity + noise, -params.dynamic_speed, params.dynamic_speed)
         nxt = state.centres + params.dt * vel
         leaving = (nxt < 0.0) | (nxt > params.map_size)
@@ -371,7 +372,7 @@ class NavEnv:
         dist = geometry.cast_rays_rings(jnp.zeros(2), self._rel_angles(params), rings, num_vertices,
                                         params.max_range, count)
         hit = dist < params.max_range
-        noise = params.sensor_noise * jax.random.normal(key, dist.shape)
+        noise = params.sensor_noise * jax.random.normal(threefry(key), dist.shape)
         return jnp.clip(dist + jnp.where(hit, noise, 0.0), 0.0, params.max_range)
 
     def _observe(self, key, state: EnvState, params: EnvParams):
@@ -404,7 +405,7 @@ class NavEnv:
         params = self.default_params if params is None else params
         k_sg, k_yaw, k_obs, k_noise = jax.random.split(key, 4)
         start, goal = self._sample_start_goal(k_sg, params)
-        yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
+        yaw = jax.random.uniform(threefry(k_yaw), (), minval=-jnp.pi, maxval=jnp.pi)
         obstacles = self._world.obstacles(k_obs, start, goal, params, self.max_obstacles,
                                           self.max_vertices, self.placement_tries)
         return Level(start=start, goal=goal, yaw=yaw, noise_key=k_noise, **obstacles)
@@ -424,7 +425,7 @@ class NavEnv:
         (rejection over `placement_tries` candidate pairs; the corner farthest from the start if
         every candidate fails, which needs a distance ≤ the square's half-diagonal)."""
         lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
-        pts = jax.random.uniform(key, (self.placement_tries, 2, 2), minval=lo, maxval=hi)
+        pts = jax.random.uniform(threefry(key), (self.placement_tries, 2, 2), minval=lo, maxval=hi)
         ok = jnp.linalg.norm(pts[:, 0] - pts[:, 1], axis=-1) >= params.min_start_goal_dist
         pick = pts[jnp.argmax(ok)]
         start = pick[0]

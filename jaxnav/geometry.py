@@ -17,7 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxnav._jaxutil import varying_like
+from jaxnav._jaxutil import threefry, varying_like
 
 # Below this |cross|, a segment's supporting line is treated as passing through the ray origin.
 _COLLINEAR_EPS = 1e-12
@@ -62,7 +62,7 @@ def star_polygon(
     key, area (), num_vertices () int, max_vertices static -> vertices (max_vertices, 2);
     padding rows repeat vertex 0.
     """
-    k_gap, k_rad, k_rot = jax.random.split(key, 3)
+    k_gap, k_rad, k_rot = jax.random.split(threefry(key), 3)
     idx = jnp.arange(max_vertices)
     live = idx < num_vertices
     gaps = 1.0 + irregularity * jax.random.uniform(k_gap, (max_vertices,), minval=-1.0, maxval=1.0)

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxnav import geometry
+from jaxnav._jaxutil import threefry
 
 
 def _areas_shapes(key, params, M: int, V: int):
@@ -34,7 +35,7 @@ def _areas_shapes(key, params, M: int, V: int):
     of those exact areas -> keys left for placement, num_vertices (M,), shapes (M, V, 2)."""
     count = params.num_static + params.num_dynamic
     mean_area = params.area_scale * params.density * params.map_size**2 / jnp.maximum(count, 1)
-    k_area, k_nv, k_shape, k_pos, k_vel = jax.random.split(key, 5)
+    k_area, k_nv, k_shape, k_pos, k_vel = jax.random.split(threefry(key), 5)
     rel_area = jnp.clip(
         1.0 + params.area_std * jax.random.normal(k_area, (M,)), params.area_min, params.area_max
     )

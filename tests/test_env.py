@@ -436,3 +436,26 @@ def test_is_terminal_discount_and_state_space_agree_with_the_step():
     assert set(sample) == set(EnvState.__dataclass_fields__)
     for name, value in sample.items():
         assert value.shape == getattr(st, name).shape[1:] and value.dtype == getattr(st, name).dtype, name
+
+
+@pytest.mark.parametrize("draw", [
+    lambda k: jax.random.normal(k, (180,)),
+    lambda k: jax.random.normal(k, (12, 2)),
+    lambda k: jax.random.uniform(k, (16, 2, 2), minval=1.0, maxval=9.0),
+    lambda k: jax.random.uniform(k, (), minval=-jnp.pi, maxval=jnp.pi),
+    lambda k: jax.random.randint(k, (12,), 8, 17),
+    lambda k: jax.random.bits(k, (3, 5)),
+    lambda k: jax.random.key_data(jax.random.split(k, 5)),
+    lambda k: jax.random.key_data(jax.random.fold_in(k, 11)),
+])
+def test_the_unrolled_threefry_draws_what_jax_random_draws(draw):
+    # The environment draws through _jaxutil.threefry for speed; its maps and noise must be those
+    # of jax.random on the same keys, or v0's committed results would stop being reproducible.
+    from jaxnav._jaxutil import threefry
+
+    keys = jax.random.split(jax.random.PRNGKey(2024), 300)
+    ours = jax.jit(jax.vmap(lambda k: draw(threefry(k))))(keys)
+    theirs = jax.vmap(lambda k: draw(jax.random.wrap_key_data(k)))(keys)
+    np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs))
+    typed = jax.vmap(lambda k: draw(threefry(jax.random.wrap_key_data(k))))(keys)  # typed keys too
+    np.testing.assert_array_equal(np.asarray(typed), np.asarray(theirs))

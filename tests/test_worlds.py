@@ -21,6 +21,15 @@ V0_DIGESTS = {
     "static3": "04d81a75f16ea417",
     "dynamic": "6aeb9ebeb2378a88",
 }
+# The same for world v1, computed at git 567e123, before the environment drew through
+# _jaxutil.threefry (the committed v1 runs were trained and evaluated on these maps).
+V1_DIGESTS = {
+    "static1": "83a51f52221d7db5",
+    "training": "dfc496b79257947b",
+    "static2": "ee124a06aedc57b4",
+    "static3": "6e02213a89e89964",
+    "dynamic": "7e5facad11360ba0",
+}
 
 
 def _digest(name: str) -> str:
@@ -45,6 +54,11 @@ def _digest(name: str) -> str:
 @pytest.mark.parametrize("scenario", list(V0_DIGESTS))
 def test_v0_is_unchanged_bit_for_bit(scenario):
     assert _digest(f"{scenario}-v0") == V0_DIGESTS[scenario]
+
+
+@pytest.mark.parametrize("scenario", list(V1_DIGESTS))
+def test_v1_is_unchanged_bit_for_bit(scenario):
+    assert _digest(f"{scenario}-v1") == V1_DIGESTS[scenario]
 
 
 def test_names_carry_the_version_and_bare_means_latest():
