@@ -405,7 +405,7 @@ class NavEnv:
         params = self.default_params if params is None else params
         k_sg, k_yaw, k_obs, k_noise = jax.random.split(key, 4)
         start, goal = self._sample_start_goal(k_sg, params)
-        yaw = jax.random.uniform(threefry(k_yaw), (), minval=-jnp.pi, maxval=jnp.pi)
+        yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
         obstacles = self._world.obstacles(k_obs, start, goal, params, self.max_obstacles,
                                           self.max_vertices, self.placement_tries)
         return Level(start=start, goal=goal, yaw=yaw, noise_key=k_noise, **obstacles)
@@ -425,7 +425,10 @@ class NavEnv:
         (rejection over `placement_tries` candidate pairs; the corner farthest from the start if
         every candidate fails, which needs a distance ≤ the square's half-diagonal)."""
         lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
-        pts = jax.random.uniform(threefry(key), (self.placement_tries, 2, 2), minval=lo, maxval=hi)
+        # jax.random's own hash here, not _jaxutil.threefry: the draw is tiny, and with the
+        # unrolled hash feeding the start that every later test reads, XLA took minutes instead
+        # of seconds to compile one environment's reset (cause inside XLA not found).
+        pts = jax.random.uniform(key, (self.placement_tries, 2, 2), minval=lo, maxval=hi)
         ok = jnp.linalg.norm(pts[:, 0] - pts[:, 1], axis=-1) >= params.min_start_goal_dist
         pick = pts[jnp.argmax(ok)]
         start = pick[0]
