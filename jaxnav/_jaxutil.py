@@ -64,20 +64,13 @@ def _counters(shape):
     return jnp.zeros(shape, jnp.uint32), jax.lax.iota(jnp.uint32, n).reshape(shape)
 
 
-def _words(key, shape):
-    # The barrier keeps each hash its own fused loop: left free, XLA fuses the unrolled rounds
-    # into their consumers, which in a reset reach into the sensor's loop over rings, and one
-    # environment's reset then took minutes to compile instead of seconds.
-    return _hash(key[0], key[1], *_counters(shape))
-
-
 def _split(key, shape):
-    a, b = _words(key, shape)
+    a, b = _hash(key[0], key[1], *_counters(shape))
     return jnp.stack([a, b], axis=-1)
 
 
 def _random_bits(key, bit_width, shape):
-    a, b = _words(key, shape)
+    a, b = _hash(key[0], key[1], *_counters(shape))
     if bit_width == 64:
         return (a.astype(jnp.uint64) << np.uint64(32)) | b.astype(jnp.uint64)
     bits = a ^ b
