@@ -1,0 +1,74 @@
+"""Two training runs side by side on their in-training evaluations, up to a common episode:
+
+    python scripts/compare_runs.py results/runs/v1/td3 results/runs/v1/td3_bf16 --upto 3000 --last 10
+
+For each run: the goal, collision and timeout rates of the last `--last` evaluations at or before
+episode `--upto` (30 maps each, every seed), mean across seeds ± the 95% interval of the per-seed
+means; then B − A with a Welch 95% interval. An evaluation's maps depend only on its episode
+number, so both runs meet the same maps. Used to show that a setting that should not change
+learning (e.g. `--precision bfloat16`) does not, by a criterion fixed before the run.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from jaxnav.evaluation import across_seeds  # noqa: E402
+
+METRICS = ("goal_rate", "collision_rate", "timeout_rate")
+
+
+def per_seed(run: str, upto: int, last: int) -> tuple[dict, tuple[int, int]]:
+    """-> {metric: (seeds,) means over the evaluations}, (first, last episode used)."""
+    with open(os.path.join(run, "metrics.csv"), newline="") as f:
+        rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= upto]
+    episodes = sorted({int(r["episode"]) for r in rows})[-last:]
+    if len(episodes) < last:
+        raise SystemExit(f"{run}: only {len(episodes)} evaluations at or before episode {upto}, need --last {last}")
+    seeds = sorted({int(r["seed"]) for r in rows})
+    out = {m: np.array([np.mean([float(r[m]) for r in rows if int(r["seed"]) == s and int(r["episode"]) in episodes])
+                        for s in seeds]) for m in METRICS}
+    return out, (episodes[0], episodes[-1])
+
+
+def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Mean of b − a and its 95% Welch half-width (normal quantile 1.96 would understate it at
+    ten seeds; the t quantile at Welch's degrees of freedom is used)."""
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if va + vb > 0 else math.inf
+    from scipy import stats  # noqa: PLC0415  (scipy comes with jax)
+    return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, dof) * math.sqrt(va + vb))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_a")
+    parser.add_argument("run_b")
+    parser.add_argument("--upto", type=int, required=True, help="last episode considered (both runs)")
+    parser.add_argument("--last", type=int, default=10, help="evaluations averaged per seed")
+    args = parser.parse_args()
+    a, span = per_seed(args.run_a, args.upto, args.last)
+    b, span_b = per_seed(args.run_b, args.upto, args.last)
+    if span != span_b:
+        raise SystemExit(f"the runs' evaluations differ: episodes {span} against {span_b}")
+    label = lambda run: f"{os.path.basename(os.path.normpath(run))} ({json.load(open(os.path.join(run, 'config.json')))['hp'] or 'defaults'})"
+    print(f"evaluations at episodes {span[0]}..{span[1]}, mean across seeds ± 95% interval")
+    print(f"| metric | A: {label(args.run_a)} | B: {label(args.run_b)} | B − A (Welch 95%) |")
+    print("|---|---|---|---|")
+    for m in METRICS:
+        sa, sb = across_seeds(a[m]), across_seeds(b[m])
+        d, h = welch(a[m], b[m])
+        print(f"| {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± {sb['ci95']:.3f} "
+              f"(n={sb['n']}) | {d:+.3f} ± {h:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
