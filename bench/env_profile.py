@@ -47,6 +47,8 @@ def main() -> None:
         "sensor: ring casting": lambda k: jax.vmap(env.scan, in_axes=(None, 0, None))(k, turned(k), quiet).sum(),
         "sensor: noise draws": lambda k: jax.vmap(lambda kk: jax.random.normal(threefry(kk), (env.num_beams,)))(
             jax.random.split(k, B)).sum(),
+        "same, jax.random's rolled hash": lambda k: jax.vmap(lambda kk: jax.random.normal(kk, (env.num_beams,)))(
+            jax.random.split(k, B)).sum(),
         "collision tests": lambda k: jax.vmap(env._collides, in_axes=(0, 0, None))(
             st.prev_pos, st.replace(pos=st.pos + 0.1 * jax.random.uniform(k)), params).sum(),
         "resets of the whole batch": lambda k: jax.vmap(env.reset_env, in_axes=(0, None))(jax.random.split(k, B), params)[0].sum(),
