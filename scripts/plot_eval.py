@@ -2,6 +2,9 @@
 bars are the mean across seeds, whiskers the 95% interval.
 
     python scripts/plot_eval.py results/eval/eval.json --out results/figures/monte_carlo.png
+    python scripts/plot_eval.py results/eval/v1/eval.json results/eval/v1_sac/eval.json --out ...
+
+Several files (evaluations of different policies on the same episodes) are drawn as one figure.
 """
 import argparse
 import json
@@ -23,11 +26,24 @@ PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("ti
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("eval_json")
+    parser.add_argument("eval_json", nargs="+")
     parser.add_argument("--out", default="results/figures/monte_carlo.png")
     args = parser.parse_args()
-    with open(args.eval_json) as f:
-        report = json.load(f)
+    report = None
+    for path in args.eval_json:
+        with open(path) as f:
+            part = json.load(f)
+        if report is None:
+            report = part
+            continue
+        same = lambda r: (r["episodes"], r.get("seed"), list(r["results"]))
+        if same(part) != same(report):
+            raise SystemExit(f"{path}: other episodes, seed or scenarios than {args.eval_json[0]}")
+        for env, algos in part["results"].items():
+            clash = set(algos) & set(report["results"][env])
+            if clash:
+                raise SystemExit(f"{path}: {sorted(clash)} already in an earlier file")
+            report["results"][env].update(algos)
     envs = list(report["results"])
     algos = sorted({a for e in envs for a in report["results"][e]}, key=lambda a: list(COLORS).index(a))
     fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))

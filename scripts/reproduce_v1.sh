@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# World v1's full protocol (issue 11): TAO-TD3 and standard-setting TD3 (shared backbone, as v0),
+# World v1's full protocol (issue 11): TAO-TD3, standard-setting TD3 and SAC (shared backbone, as v0),
 # 10 seeds x 10,000 episodes each on training-v1, then the 3,000-episode Monte Carlo on the five
 # v1 scenarios and the collision/timeout census, into results/:
 #   bash scripts/reproduce_v1.sh [RUNS_DIR]
@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${1:-results/runs/v1}
 
-for algo in tao_td3 td3; do
+for algo in tao_td3 td3 sac; do
   out="$RUNS/$algo"
   if [ ! -f "$out/policy/policy.json" ]; then
     mkdir -p "$out"
@@ -28,17 +28,19 @@ for algo in tao_td3 td3; do
 done
 
 python eval.py --episodes 3000 --env all-v1 --algos tao_td3 td3 --policies results/policies/v1 --out results/eval/v1
-python scripts/census.py --policies results/policies/v1 --algos tao_td3 td3 --env static3-v1 training-v1 \
+# SAC finished two sessions later and was evaluated on its own, on the same episodes (--seed 0).
+python eval.py --episodes 3000 --env all-v1 --algos sac --policies results/policies/v1 --out results/eval/v1_sac
+python scripts/census.py --policies results/policies/v1 --algos tao_td3 td3 sac --env static3-v1 training-v1 \
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v1.json
-python scripts/report_tables.py --eval results/eval/v1/eval.json \
-  --runs results/runs/v1/tao_td3 results/runs/v1/td3 > results/tables_v1.md
+python scripts/report_tables.py --eval results/eval/v1/eval.json results/eval/v1_sac/eval.json \
+  --runs results/runs/v1/tao_td3 results/runs/v1/td3 results/runs/v1/sac > results/tables_v1.md
 
 # Fig. 3, 4 and 5 of the paper for world v1 (learning curves, Monte Carlo rates, trajectories).
 mkdir -p results/figures/v1
-python scripts/plot_learning_curves.py results/runs/v1/tao_td3 results/runs/v1/td3 --smooth 5 \
+python scripts/plot_learning_curves.py results/runs/v1/tao_td3 results/runs/v1/td3 results/runs/v1/sac --smooth 5 \
   --out results/figures/v1/learning_curves.png
-python scripts/plot_eval.py results/eval/v1/eval.json --out results/figures/v1/monte_carlo.png
+python scripts/plot_eval.py results/eval/v1/eval.json results/eval/v1_sac/eval.json --out results/figures/v1/monte_carlo.png
 for env in static2 static3 dynamic; do
-  python scripts/plot_trajectories.py --policies results/policies/v1 --algos tao_td3 td3 --env "$env-v1" \
+  python scripts/plot_trajectories.py --policies results/policies/v1 --algos tao_td3 td3 sac --env "$env-v1" \
     --out "results/figures/v1/trajectories_$env.png"
 done
