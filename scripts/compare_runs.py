@@ -11,7 +11,6 @@ learning (e.g. `--precision bfloat16`) does not, by a criterion fixed before the
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -20,23 +19,19 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from jaxnav.evaluation import across_seeds  # noqa: E402
-
-METRICS = ("goal_rate", "collision_rate", "timeout_rate")
+from report_tables import END_METRICS, last_evaluations, run_rows  # noqa: E402
 
 
 def per_seed(run: str, upto: int, last: int) -> tuple[dict, tuple[int, int]]:
     """-> {metric: (seeds,) means over the evaluations}, (first, last episode used)."""
-    with open(os.path.join(run, "metrics.csv"), newline="") as f:
-        rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= upto]
-    episodes = sorted({int(r["episode"]) for r in rows})[-last:]
+    _, rows = run_rows(run)
+    episodes, means = last_evaluations([r for r in rows if int(r["episode"]) <= upto], last)
     if len(episodes) < last:
         raise SystemExit(f"{run}: only {len(episodes)} evaluations at or before episode {upto}, need --last {last}")
-    seeds = sorted({int(r["seed"]) for r in rows})
-    out = {m: np.array([np.mean([float(r[m]) for r in rows if int(r["seed"]) == s and int(r["episode"]) in episodes])
-                        for s in seeds]) for m in METRICS}
-    return out, (episodes[0], episodes[-1])
+    return means, (episodes[0], episodes[-1])
 
 
 def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -59,11 +54,14 @@ def main() -> None:
     b, span_b = per_seed(args.run_b, args.upto, args.last)
     if span != span_b:
         raise SystemExit(f"the runs' evaluations differ: episodes {span} against {span_b}")
-    label = lambda run: f"{os.path.basename(os.path.normpath(run))} ({json.load(open(os.path.join(run, 'config.json')))['hp'] or 'defaults'})"
+    def label(run):
+        with open(os.path.join(run, "config.json")) as f:
+            return f"{os.path.basename(os.path.normpath(run))} ({json.load(f)['hp'] or 'defaults'})"
+
     print(f"evaluations at episodes {span[0]}..{span[1]}, mean across seeds ± 95% interval")
     print(f"| metric | A: {label(args.run_a)} | B: {label(args.run_b)} | B − A (Welch 95%) |")
     print("|---|---|---|---|")
-    for m in METRICS:
+    for m in END_METRICS:
         sa, sb = across_seeds(a[m]), across_seeds(b[m])
         d, h = welch(a[m], b[m])
         print(f"| {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± {sb['ci95']:.3f} "

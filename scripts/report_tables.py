@@ -40,19 +40,27 @@ LOWER_IS_BETTER = {"collision_rate", "timeout_rate", "time_to_goal", "path_lengt
 NO_BEST = {"path_length"}  # shorter is not better when it comes with fewer successes
 
 
-def end_of_training(rows: list[dict], last: int) -> dict:
+END_METRICS = ("goal_rate", "collision_rate", "timeout_rate")
+
+
+def last_evaluations(rows: list[dict], last: int) -> tuple[list[int], dict]:
+    """A run's metrics rows -> the episodes of its last `last` evaluations, and per metric the
+    (seeds,) means over them."""
     episodes = sorted({int(r["episode"]) for r in rows})[-last:]
-    out = {}
     seeds = sorted({int(r["seed"]) for r in rows})
-    for metric in ("goal_rate", "collision_rate", "timeout_rate"):
-        per_seed = [np.mean([float(r[metric]) for r in rows if int(r["seed"]) == s and int(r["episode"]) in episodes])
-                    for s in seeds]
-        out[metric] = across_seeds(np.array(per_seed))
+    return episodes, {metric: np.array([np.mean([float(r[metric]) for r in rows
+                                                 if int(r["seed"]) == s and int(r["episode"]) in episodes])
+                                        for s in seeds]) for metric in END_METRICS}
+
+
+def end_of_training(rows: list[dict], last: int) -> dict:
+    episodes, per_seed = last_evaluations(rows, last)
+    out = {metric: across_seeds(v) for metric, v in per_seed.items()}
     out["episodes"] = (episodes[0], episodes[-1])
     return out
 
 
-def _rows(run: str) -> tuple[str, list[dict]]:
+def run_rows(run: str) -> tuple[str, list[dict]]:
     with open(os.path.join(run, "config.json")) as f:
         algo = json.load(f)["algorithm"]
     with open(os.path.join(run, "metrics.csv"), newline="") as f:
@@ -109,7 +117,7 @@ def main() -> None:
         print(f"### End of training (last {args.last} evaluations, 30 maps each)\n")
         print("| algorithm | episodes | goal | collision | timeout | paper goal / collision |")
         print("|---|---|---|---|---|---|")
-        runs = {run: _rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
+        runs = {run: run_rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
         names = [algo for algo, _ in runs.values()]
         if len(set(names)) < len(names):  # e.g. two TAO-TD3 backbones: tell them apart by folder
             names = [os.path.basename(os.path.normpath(run)) for run in runs]
