@@ -31,7 +31,7 @@ def varying_like(tree, *sources):
 # ----------------------------------------------------------------------------- random numbers
 # jax's threefry2x32 is lowered on the CPU as a rolled loop (5 iterations of 4 rounds), which XLA
 # does not fuse: every iteration writes its arrays to memory, and drawing the sensor's 180 normals
-# for 1,024 environments cost as much as casting their rays. The same hash unrolled is one fused
+# for 1,024 environments cost half as much as casting their rays. The same hash unrolled is one fused
 # elementwise loop (the sensor's normals 2.2x faster in bench/env_profile.py, which times both),
 # with identical bits
 # (the 32-bit words are exact integers whatever the order; tests/test_env.py compares every
