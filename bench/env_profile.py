@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 
 import jaxnav  # noqa: E402
+from jaxnav import worlds  # noqa: E402
 from jaxnav._jaxutil import threefry  # noqa: E402  (the environment's draws)
 from env_throughput import local_rollout  # noqa: E402
 from timing import median_time  # noqa: E402
@@ -51,13 +54,20 @@ def main() -> None:
             jax.random.split(k, B)).sum(),
         "collision tests": lambda k: jax.vmap(env._collides, in_axes=(0, 0, None))(
             st.prev_pos, st.replace(pos=st.pos + 0.1 * jax.random.uniform(k)), params).sum(),
+        "resets: polygons and areas": lambda k: jax.vmap(
+            lambda kk: worlds._areas_shapes(kk, params, env.max_obstacles, env.max_vertices)[2])(jax.random.split(k, B)).sum(),
+        "resets: sample_level": lambda k: jax.vmap(lambda kk: env.sample_level(kk, params).centres)(jax.random.split(k, B)).sum(),
         "resets of the whole batch": lambda k: jax.vmap(env.reset_env, in_axes=(0, None))(jax.random.split(k, B), params)[0].sum(),
     }
     print(f"# {args.env} ({env.world}), {B} environments, ms per batch (medians of {args.repeats} x {T})")
     for name, step in [("vmap(step), random actions", env.step), ("vmap(step_env), random actions", env.step_env)]:
         roll = jax.jit(local_rollout(env, step, B, T))
+        jax.block_until_ready(roll(jax.random.PRNGKey(2), params))  # compiled before the CPU clock starts
+        cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
         t = median_time(roll, jax.random.PRNGKey(2), params, repeats=args.repeats)
-        print(f"{name:>32}: {t / T * 1e3:7.2f}   ({B * T / t:,.0f} steps/s)", flush=True)
+        cpu1, wall = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter() - wall0
+        cores = (cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime) / wall  # XLA's thread pool
+        print(f"{name:>32}: {t / T * 1e3:7.2f}   ({B * T / t:,.0f} steps/s, {cores:.1f} cores busy)", flush=True)
     for name, fn in parts.items():
         ms = per_batch(fn)
         extra = f"   ({ms / B * 1e3:.1f} µs per reset)" if name.startswith("resets") else ""

@@ -5,6 +5,7 @@
     python bench/env_throughput.py --vs-jaxnav      # also JaxMARL's JaxNav, same process, same way
     python bench/env_throughput.py --chunks         # auto-reset chunk sizes at 1024 envs
     python bench/env_throughput.py --devices 2      # also the batch split over 2 host devices
+    python bench/env_throughput.py --vector-width 512   # also vmap(step) compiled for 512-bit vectors
 
 Every rollout keeps what a consumer reads from a step, the observation, the reward and `done`
 (it sums them into its output), so XLA cannot delete the sensor or the reward as dead code. For
@@ -18,7 +19,9 @@ each batch size it times three ways of stepping:
 It also times map sampling alone (resets per second). Figures are medians of `--repeats` runs
 after compilation; one compiled program serves all five scenarios (params are arguments).
 `--devices D` runs D host devices (one per core) and splits the batch over them with `shard_map`,
-each device stepping its own `vmap(step)`.
+each device stepping its own `vmap(step)`. `--vector-width 512` adds `vmap(step)` compiled with
+`compiler_options={"xla_cpu_prefer_vector_width": 512}` (XLA's CPU backend emits 256-bit vectors by
+default; on AVX-512 CPUs the wider ones give the same results, tests/test_env.py).
 """
 from __future__ import annotations
 
@@ -76,10 +79,10 @@ def local_rollout(env: jaxnav.NavEnv, step, n: int, steps: int):
     return rollout
 
 
-def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1):
+def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1, compiler_options=None):
     """The jitted rollout; with several devices each runs n / devices envs (`shard_map`)."""
     if devices == 1:
-        return jax.jit(local_rollout(env, step, n, steps))
+        return jax.jit(local_rollout(env, step, n, steps), compiler_options=compiler_options)
     mesh = Mesh(np.array(jax.devices()[:devices]), ("env",))
     inner = local_rollout(env, step, n // devices, steps)
     # check_vma=False: a reset state's counters are constants, which shard_map's loop-carry type
@@ -163,6 +166,8 @@ def main() -> None:
     parser.add_argument("--vs-jaxnav", action="store_true", help="also time JaxMARL's JaxNav (pip install -e '.[bench]')")
     parser.add_argument("--chunks", action="store_true", help="time auto-reset chunk fractions at 1024 envs, training")
     parser.add_argument("--devices", type=int, default=1, help="also time the batch split over this many host devices")
+    parser.add_argument("--vector-width", type=int, default=0, help="also time vmap(step) compiled for this vector width "
+                        "in bits (CPU: xla_cpu_prefer_vector_width; 512 on AVX-512 CPUs)")
     args = parser.parse_args()
     if args.quick:
         args.envs, args.scenarios = [64, 1024], ["training"]
@@ -182,12 +187,16 @@ def main() -> None:
     head = f"{'scenario':>9} {'envs':>5} " + " ".join(f"{w + '/s':>13}" for w in ways) + f" {'resets/s':>10}"
     if args.devices > 1:
         head += f" {f'vmap(step) x{args.devices} dev/s':>22}"
+    wide = {"xla_cpu_prefer_vector_width": args.vector_width} if args.vector_width else None
+    if wide:
+        head += f" {f'vmap(step) {args.vector_width}-bit/s':>20}"
     print(head)
     results = {}
     for n in args.envs:
         progs = {w: make_rollout(env, step, n, args.steps) for w, step in ways.items()}
         resets = make_resets(env, n)
         spread = make_rollout(env, env.step, n, args.steps, args.devices) if args.devices > 1 and n % args.devices == 0 else None
+        widened = make_rollout(env, env.step, n, args.steps, compiler_options=wide) if wide else None
         for name in args.scenarios:
             params = jaxnav.make(name)[1]
             key = jax.random.PRNGKey(0)
@@ -199,6 +208,11 @@ def main() -> None:
             line += f" {n / median_time(resets, key, params, repeats=args.repeats):>10,.0f}"
             if spread is not None:
                 line += f" {n * args.steps / median_time(spread, key, params, repeats=args.repeats):>22,.0f}"
+            elif args.devices > 1:
+                line += f" {'':>22}"
+            if widened is not None:
+                results[(name, n, "wide")] = n * args.steps / median_time(widened, key, params, repeats=args.repeats)
+                line += f" {results[(name, n, 'wide')]:>20,.0f}"
             print(line, flush=True)
     cast = cast_seconds(env, 1024, args.repeats)
     E, live, visited = cast["edges"]
@@ -219,7 +233,9 @@ def main() -> None:
         best = max(theirs, key=theirs.get)
         for n in [n for n in args.envs if ("training", n) in results]:
             print(f"jaxnav training vmap(step) at {n} envs / JaxNav at its best batch ({best}): "
-                  f"{results[('training', n)] / theirs[best]:.1f}x", flush=True)
+                  f"{results[('training', n)] / theirs[best]:.1f}x" + (
+                      f" ({results[('training', n, 'wide')] / theirs[best]:.1f}x with {args.vector_width}-bit vectors)"
+                      if ("training", n, "wide") in results else ""), flush=True)
 
 
 if __name__ == "__main__":

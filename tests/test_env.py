@@ -459,3 +459,36 @@ def test_the_unrolled_threefry_draws_what_jax_random_draws(draw):
     np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs))
     typed = jax.vmap(lambda k: draw(threefry(jax.random.wrap_key_data(k))))(keys)  # typed keys too
     np.testing.assert_array_equal(np.asarray(typed), np.asarray(theirs))
+
+
+# What README ("Wider vectors") tells users to pass for speed on AVX-512 CPUs.
+WIDE_VECTORS = {"xla_cpu_prefer_vector_width": 512}
+
+
+@pytest.mark.parametrize("scenario", ["training-v1", "dynamic-v0"])
+def test_512_bit_vectors_leave_every_step_unchanged(scenario):
+    # Compiled at LLVM's full optimisation (the suite's level 0 does not vectorise, so it could not
+    # tell): 64 environments x 30 random-action steps with auto-resets, every observation, reward
+    # and done compared bit for bit with and without 512-bit vectors.
+    env, params = jaxnav.make(scenario)
+    n = 64
+
+    def rollout(key, params):
+        k0, k1 = jax.random.split(key)
+        _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k0, n), params)
+
+        def body(state, k):
+            ka, ks = jax.random.split(k)
+            action = jax.random.uniform(ka, (n, 2), minval=-1.0, maxval=1.0)
+            obs, state, reward, done, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                jax.random.split(ks, n), state, action, params)
+            return state, (obs, reward, done)
+
+        return jax.lax.scan(body, state, jax.random.split(k1, 30))[1]
+
+    full = {"xla_backend_optimization_level": 3}
+    plain = jax.jit(rollout, compiler_options=full)(jax.random.PRNGKey(0), params)
+    wide = jax.jit(rollout, compiler_options={**full, **WIDE_VECTORS})(jax.random.PRNGKey(0), params)
+    assert int(jnp.sum(plain[2])) > 0  # some environments were reset on the way
+    for a, b in zip(plain, wide):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
