@@ -35,6 +35,31 @@ python scripts/census.py --policies results/policies/v1 --algos tao_td3 td3 sac 
 python scripts/report_tables.py --eval results/eval/v1/eval.json results/eval/v1_sac/eval.json \
   --runs results/runs/v1/tao_td3 results/runs/v1/td3 results/runs/v1/sac > results/tables_v1.md
 
+# Standard baselines on v1 (issue 11, part 4): TD3 and SAC with separate actor and critic networks
+# (--backbone separate), the same protocol; each evaluated on its own, on the same episodes (--seed 0).
+# Trained by /work/persist/chain6.sh in sessions 9-10, from a frozen checkout of 647ec52.
+for algo in td3 sac; do
+  name="${algo}_separate"
+  out="$RUNS/$name"
+  if [ ! -f "$out/policy/policy.json" ]; then
+    mkdir -p "$out"
+    python train.py --algo "$algo" --backbone separate --seeds 10 --env training-v1 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
+  fi
+  if [ "$RUNS" != results/runs/v1 ]; then
+    mkdir -p "results/runs/v1/$name"
+    cp "$out/config.json" "$out/metrics.csv" "$out/train_log.csv" "results/runs/v1/$name/"
+    if [ -f "$out/stdout.log" ]; then cp "$out/stdout.log" "results/runs/v1/$name/"; fi
+  fi
+  rm -rf "results/policies/v1/$name"
+  cp -r "$out/policy" "results/policies/v1/$name"
+  python eval.py --episodes 3000 --env all-v1 --algos "$algo" --policies "results/policies/v1/$name" \
+    --out "results/eval/v1_separate_$algo"
+done
+python scripts/report_tables.py --eval results/eval/v1/eval.json results/eval/v1_sac/eval.json \
+  results/eval/v1_separate_td3/eval.json results/eval/v1_separate_sac/eval.json \
+  --runs results/runs/v1/tao_td3 results/runs/v1/td3 results/runs/v1/sac results/runs/v1/td3_separate \
+  results/runs/v1/sac_separate > results/tables_v1_separate.md
+
 # Fig. 3, 4 and 5 of the paper for world v1 (learning curves, Monte Carlo rates, trajectories).
 mkdir -p results/figures/v1
 python scripts/plot_learning_curves.py results/runs/v1/tao_td3 results/runs/v1/td3 results/runs/v1/sac --smooth 5 \

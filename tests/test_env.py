@@ -461,6 +461,20 @@ def test_the_unrolled_threefry_draws_what_jax_random_draws(draw):
     np.testing.assert_array_equal(np.asarray(typed), np.asarray(theirs))
 
 
+def test_the_unrolled_threefry_defers_to_jax_when_threefry_is_not_partitionable():
+    # The unrolled hash counts as jax's partitionable threefry does; with that setting off, jax
+    # draws other bits, and threefry(key) must hand the draw back to jax rather than diverge.
+    from jaxnav._jaxutil import threefry
+
+    keys = jax.random.split(jax.random.PRNGKey(5), 50)
+    draw = jax.vmap(lambda k: jax.random.normal(k, (180,)))
+    with jax.threefry_partitionable(False):
+        ours = jax.vmap(lambda k: jax.random.normal(threefry(k), (180,)))(keys)
+        theirs = draw(keys)
+    np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs))
+    assert not np.array_equal(np.asarray(theirs), np.asarray(draw(keys)))  # the setting matters
+
+
 # What README ("Wider vectors") tells users to pass for speed on AVX-512 CPUs.
 WIDE_VECTORS = {"xla_cpu_prefer_vector_width": 512}
 
