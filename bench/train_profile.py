@@ -27,7 +27,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, replay, tao, training  # noqa: E402
+from jaxnav import agents, networks, replay, tao, training  # noqa: E402
 from jaxnav.agents import common, sac, td3  # noqa: E402
 from timing import median_time  # noqa: E402
 
@@ -36,7 +36,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", default="tao_td3", choices=agents.ALGORITHMS)
     parser.add_argument("--seeds", type=int, default=5, help="seeds on the device (train.py: 10 over 2 cores)")
-    parser.add_argument("--precision", default="float32")
+    parser.add_argument("--precision", default="float32", choices=networks.PRECISIONS)
     parser.add_argument("--calls", type=int, default=10, help="calls per timed scan")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
