@@ -27,7 +27,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from jaxnav import agents  # noqa: E402
 from jaxnav.agents import common  # noqa: E402
-from timing import median_time  # noqa: E402
+from timing import per_call_time  # noqa: E402
 
 
 def main() -> None:
@@ -39,13 +39,9 @@ def main() -> None:
     args = parser.parse_args()
     S, B = args.seeds, 64
 
-    def timed(fn, *inputs):
-        def f(*inputs):
-            def body(acc, k):
-                out = jax.vmap(fn, in_axes=(0,) * len(inputs) + (None,))(*inputs, 1e-3 * jax.random.uniform(k))
-                return acc + sum(jnp.sum(x) for x in jax.tree.leaves(out)), None
-            return jax.lax.scan(body, 0.0, jax.random.split(jax.random.PRNGKey(2), args.calls))[0]
-        return median_time(jax.jit(f), *inputs, repeats=args.repeats) / args.calls * 1e3
+    def timed(fn, *inputs):  # fn(*inputs, eps) under vmap over seeds; ms per call
+        vmapped = lambda *a: jax.vmap(fn, in_axes=(0,) * len(inputs) + (None,))(*a[:-1], 1e-3 * jax.random.uniform(a[-1]))
+        return per_call_time(vmapped, *inputs, calls=args.calls, repeats=args.repeats) * 1e3
 
     # --- twin Q heads: gradients of the twin regression loss with respect to both heads
     hp = agents.HParams(algorithm="td3")
@@ -63,17 +59,16 @@ def main() -> None:
                 x = jax.nn.leaky_relu(x, hp.negative_slope)
         return x[..., 0]
 
-    def twin_loss(pair, x, stacked):
+    def twin_loss(pair, h, u, stacked):
         if stacked:
-            q = jax.vmap(mlp, in_axes=(0, None))(jax.tree.map(lambda a, b: jnp.stack([a, b]), *pair), x)
-            q1, q2 = q[0], q[1]
+            x = jnp.concatenate([h, u], -1)
+            q1, q2 = jax.vmap(mlp, in_axes=(0, None))(jax.tree.map(lambda a, b: jnp.stack([a, b]), *pair), x)
         else:  # what training runs: flax's TwinQ
-            q1, q2 = common.q_values({"q": {"params": {"q1": pair[0], "q2": pair[1]}}}, x[..., :-hp.action_dim],
-                                     x[..., -hp.action_dim:], hp)
+            q1, q2 = common.q_values({"q": {"params": {"q1": pair[0], "q2": pair[1]}}}, h, u, hp)
         return jnp.mean(q1**2) + jnp.mean(q2**2)
 
     def twin(stacked):
-        return lambda pair, h, u, eps: jax.grad(twin_loss)(pair, jnp.concatenate([h + eps, u], -1), stacked)
+        return lambda pair, h, u, eps: jax.grad(twin_loss)(pair, h + eps, u, stacked)
 
     # --- online and target backbone passes
     tao = agents.HParams(algorithm="tao_td3")

@@ -29,7 +29,7 @@ import jax.numpy as jnp  # noqa: E402
 import jaxnav  # noqa: E402
 from jaxnav import agents, networks, replay, tao, training  # noqa: E402
 from jaxnav.agents import common, sac, td3  # noqa: E402
-from timing import median_time  # noqa: E402
+from timing import median_time, per_call_time  # noqa: E402
 
 
 def main() -> None:
@@ -67,13 +67,8 @@ def main() -> None:
         parts["TD3 target alone"] = (lambda a, b, k: td3.td3_target(a.target_params, nudged(b, k), k, hp), batch)
 
     def per_call(fn, second):
-        def f(agent, second):
-            def body(acc, k):
-                out = jax.vmap(fn, in_axes=(0, 0, None))(agent, second, k)
-                leaves = [x for x in jax.tree.leaves(out) if jnp.issubdtype(x.dtype, jnp.floating)]
-                return acc + sum(jnp.sum(x) for x in leaves), None
-            return jax.lax.scan(body, 0.0, jax.random.split(jax.random.PRNGKey(3), args.calls))[0]
-        return median_time(jax.jit(f), ts.agent, second, repeats=args.repeats) / args.calls
+        vmapped = lambda agent, second, k: jax.vmap(fn, in_axes=(0, 0, None))(agent, second, k)
+        return per_call_time(vmapped, ts.agent, second, calls=args.calls, repeats=args.repeats)
 
     print(f"# {args.algo} ({args.precision}), {args.seeds} seeds under vmap on one of {len(jax.devices())} device(s), "
           f"{os.cpu_count()} cpus; ms per call for all seeds (medians of {args.repeats} x {args.calls})")
