@@ -2,6 +2,7 @@
 
     python bench/train_profile.py                   # TAO-TD3, 5 seeds on one device
     python bench/train_profile.py --algo td3
+    python bench/train_profile.py --rollout-only    # the acting parts alone
 
 Training runs each device's seeds under `vmap` (`train.py` shards 10 seeds over the 2 cores, so a
 device holds 5); this times one device's share the same way, in milliseconds per call for all
@@ -12,7 +13,9 @@ of the loop nor delete it, and its outputs are summed. Medians of `--repeats` ru
 Update parts: the whole update of an episode (`agents.update`: 10 critic and 5 actor steps), one
 critic step (target and regression), the TD3 target alone, one actor step, the critic's backbone
 forward and forward+backward on a batch of windows. Rollout parts, per environment step: the
-actor's action (`agents.act` on the window), the environment's step, and both together.
+actor's action as training takes it (`agents.window_policy`: a new observation's row, then the
+action on the window of rows), the same action from `agents.act` on the window of observations
+(how training acted before session 11), the environment's step, and actor and environment together.
 """
 from __future__ import annotations
 
@@ -39,6 +42,7 @@ def main() -> None:
     parser.add_argument("--precision", default="float32", choices=networks.PRECISIONS)
     parser.add_argument("--calls", type=int, default=10, help="calls per timed scan")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rollout-only", action="store_true", help="time the rollout parts only")
     args = parser.parse_args()
 
     env, params = jaxnav.make("training")
@@ -72,40 +76,47 @@ def main() -> None:
 
     print(f"# {args.algo} ({args.precision}), {args.seeds} seeds under vmap on one of {len(jax.devices())} device(s), "
           f"{os.cpu_count()} cpus; ms per call for all seeds (medians of {args.repeats} x {args.calls})")
-    for name, (fn, second) in parts.items():
+    for name, (fn, second) in ({} if args.rollout_only else parts).items():
         print(f"{name:>28}: {per_call(fn, second) * 1e3:8.2f}", flush=True)
 
     # Rollout, per environment step: a scan of 300 steps that never stops early.
     T = 300
 
-    def steps(with_actor: bool, with_env: bool):
+    def steps(actor: str | None, with_env: bool):
+        """actor: "rows" (`agents.window_policy`, as training acts), "window" (`agents.act` on the
+        window of observations) or None (random actions)."""
+        pi = lambda p: agents.window_policy(p, True, hp) if actor == "rows" else tao.as_window_policy(
+            lambda window, k: agents.act(p, window, k, True, hp))
+
         def f(p, key):
             k_reset, k_loop = jax.random.split(key)
             obs0, st = env.reset_env(k_reset, params)
+            policy = pi(p)
 
             def body(carry, k):
-                st, window = carry
+                st, window, last = carry
                 k_act, k_step = jax.random.split(k)
-                if with_actor:
-                    action = agents.act(p, window, k_act, True, hp)
+                if actor:
+                    action = policy.act(window, k_act)
                 else:
                     action = jax.random.uniform(k_act, (2,), minval=-1.0, maxval=1.0)
                 if with_env:
                     obs, st, reward, done, _ = env.step_env(k_step, st, action, params)
                 else:  # a new observation from the action alone
-                    obs, reward, done = window[-1] * 0.5 + 0.1 * action.sum(), 0.0, False
-                return (st, tao.push_window(window, obs)), obs.sum() + reward + done + action.sum()
+                    obs, reward, done = last * 0.5 + 0.1 * action.sum(), 0.0, False
+                return (st, tao.push_window(window, policy.row(obs)), obs), obs.sum() + reward + done + action.sum()
 
-            carry = (st, tao.init_window(obs0, hist))
+            carry = (st, tao.init_window(policy.row(obs0), hist), obs0)
             return jax.lax.scan(body, carry, jax.random.split(k_loop, T))[1].sum()
 
         keys = jax.random.split(jax.random.PRNGKey(4), args.seeds)
         return median_time(jax.jit(jax.vmap(f)), ts.agent.params, keys, repeats=args.repeats) / T
 
-    for name, a, e in [("rollout step: actor alone", True, False), ("rollout step: env alone", False, True),
-                       ("rollout step: actor + env", True, True)]:
+    for name, a, e in [("rollout step: actor alone", "rows", False),
+                       ("actor on observation windows", "window", False),
+                       ("rollout step: env alone", None, True),
+                       ("rollout step: actor + env", "rows", True)]:
         print(f"{name:>28}: {steps(a, e) * 1e3:8.3f}", flush=True)
-
 
 if __name__ == "__main__":
     main()

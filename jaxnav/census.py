@@ -62,8 +62,9 @@ def record_from(env: NavEnv, params: EnvParams, policy, key, obs0, state: EnvSta
                 max_steps: int) -> Record:
     """One episode from (obs0, state), played as `training.run_episode` plays it (same per-step key
     split, same TAO window), recorded. `max_steps` (static) sizes the buffers and must be at least
-    `params.max_steps_in_episode`, which ends the episode."""
+    `params.max_steps_in_episode`, which ends the episode. `policy` as in `run_episode`."""
     T, M = max_steps, env.max_obstacles
+    policy = tao.as_window_policy(policy)
     rec = Record(
         pos=jnp.zeros((T + 1, 2)).at[0].set(state.pos),
         visible=jnp.zeros((T + 1, M + 1), bool).at[0].set(visible_slots(env, state, params)),
@@ -73,16 +74,16 @@ def record_from(env: NavEnv, params: EnvParams, policy, key, obs0, state: EnvSta
     def body(carry):
         rec, state, window, key, _ = carry
         key, k_act, k_step = jax.random.split(key, 3)
-        obs, new, _, done, info = env.step_env(k_step, state, policy(window, k_act), params)
+        obs, new, _, done, info = env.step_env(k_step, state, policy.act(window, k_act), params)
         edges = env.obstacle_segments(new, params)
         hit, wall = env.contacts(state.pos, new, params, edges)
         t = rec.length + 1
         rec = Record(pos=rec.pos.at[t].set(new.pos), visible=rec.visible.at[t].set(visible_slots(env, new, params, edges)),
                      hit=hit & info["collision"], hit_wall=wall & info["collision"], goal=info["goal"],
                      collision=info["collision"], length=t)
-        return rec, new, tao.push_window(window, obs), key, done | (t >= T)
+        return rec, new, tao.push_window(window, policy.row(obs)), key, done | (t >= T)
 
-    carry = (rec, state, tao.init_window(obs0, history), key, jnp.bool_(False))
+    carry = (rec, state, tao.init_window(policy.row(obs0), history), key, jnp.bool_(False))
     return jax.lax.while_loop(lambda c: ~c[-1], body, carry)[0]
 
 

@@ -3,8 +3,9 @@
 The scenario keys (map, start, goal, sensor noise) of episode i are a function of the evaluation
 seed and i alone, so every algorithm and every training seed meets the same episodes:
 
-    episodes = evaluate(env, params, policy_fn, stacked_params, num_episodes=3000, seed=0)
-    table = summarize(episodes, params)          # per seed, mean, std and 95% interval across seeds
+    episodes = evaluate(env, params, hp, stacked_params, episode_keys(seed=0, num_episodes=3000))
+    per_seed = seed_metrics(episodes, float(params.dt))           # (S,) per metric
+    table = {m: across_seeds(per_seed[m]) for m in METRICS}        # mean, std, 95% interval across seeds
 """
 from __future__ import annotations
 
@@ -47,7 +48,8 @@ def episode_levels(env: NavEnv, params: EnvParams, keys: jax.Array) -> Level:
 
 def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
              levels: Level | None = None) -> Episode:
-    """One episode per key with `policy(window, key) -> action` -> Episode with a leading (E,) axis.
+    """One episode per key with `policy` (a `tao.WindowPolicy` or `policy(window, key) -> action`)
+    -> Episode with a leading (E,) axis.
 
     The key fixes the map, start, goal and the per-step keys (dynamic obstacles, sensor noise)
     whatever the policy does, so every policy meets the same episodes. With `levels` (E,),
@@ -174,9 +176,9 @@ def scenarios_for(names: list[str], meta: dict) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-def policy_fn(hp: agents.HParams, params: dict):
-    """Deterministic `policy(window, key) -> action` of one seed's params."""
-    return lambda window, key: agents.act(params, window, key, False, hp)
+def policy_fn(hp: agents.HParams, params: dict) -> tao.WindowPolicy:
+    """The deterministic policy of one seed's params, as episode loops run it."""
+    return agents.window_policy(params, False, hp)
 
 
 def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
@@ -184,7 +186,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
     """The episodes of `keys` (E, 2), `slots` at a time, each slot starting the next episode as
     soon as its own ends -> per-episode metrics (see `episode_metrics`), arrays (E,). With
     `levels` (E,), episode i starts from `levels[i]` (`NavEnv.reset_to_level`) instead of its
-    key's reset; the key still drives its steps.
+    key's reset; the key still drives its steps. `policy` as in `rollouts`.
 
     Same episodes, key for key, as `rollouts` (tested), but a batch of episodes no longer waits
     for its slowest one: the loop runs about sum(lengths) / slots steps (plus one tail) instead
@@ -193,6 +195,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
     """
     E = keys.shape[0]
     S = min(slots, E)
+    policy = tao.as_window_policy(policy)
     split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
     if levels is None:
         starts = jax.lax.map(lambda k: env.reset_env(k, params), split[:, 0], batch_size=S)  # (E, ...)
@@ -201,7 +204,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
 
     def start(idx):  # (S,) episode indices -> fresh slots
         obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
-        return dict(state=state, window=jax.vmap(lambda o: tao.init_window(o, history))(obs0),
+        return dict(state=state, window=jax.vmap(lambda o: tao.init_window(policy.row(o), history))(obs0),
                     key=split[jnp.minimum(idx, E - 1), 1], idx=idx,
                     length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
 
@@ -211,7 +214,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
     def step(carry):
         slot, out, next_idx = carry
         chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2)
-        action = jax.vmap(policy)(slot["window"], chain[:, 1])
+        action = jax.vmap(policy.act)(slot["window"], chain[:, 1])
         obs, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
             chain[:, 2], slot["state"], action, params)
         length, ret = slot["length"] + 1, slot["ret"] + reward
@@ -224,7 +227,7 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
                    ret=out["ret"].at[dest].set(ret))
         # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
         idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
-        going = dict(state=new, window=jax.vmap(tao.push_window)(slot["window"], obs), key=chain[:, 0],
+        going = dict(state=new, window=jax.vmap(lambda w, o: tao.push_window(w, policy.row(o)))(slot["window"], obs), key=chain[:, 0],
                      idx=idx, length=length, ret=ret, path=path)
         pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
         return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
@@ -269,8 +272,8 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
 @functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep", "sharding"))
 def _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding):
     def policy(p):
-        act = policy_fn(hp, p)
-        return act if keep is None else (lambda window, key: act(tao.forget_past(window, keep), key))
+        pi = policy_fn(hp, p)  # rows depend on their own observation only, so the past is cut from rows as from observations
+        return pi if keep is None else pi._replace(act=lambda rows, key: pi.act(tao.forget_past(rows, keep), key))
 
     def seeds(stacked, params, keys, levels):
         return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots, levels))(stacked)
@@ -278,17 +281,31 @@ def _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding):
     return on_each_device(seeds, sharding, (sharding.spec, same, same, same))(stacked, params, keys, levels)
 
 
-def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200) -> float:
-    """Median seconds of one call of the jitted deterministic policy on `batch` windows (H, obs_dim),
-    warm (compiled, run once first). Independent of the weights' values."""
+def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200, stepwise: bool = True) -> float:
+    """Median seconds of one jitted, warm deterministic action for each of `batch` UAVs.
+    Independent of the weights' values. `stepwise` (what episode loops and a flying UAV pay): the
+    new observation's row, its push into the window of rows and the action
+    (`agents.window_policy`); else `agents.act` on a whole window of observations (H, obs_dim)."""
     import time
 
-    windows = jnp.full((batch, hp.history, hp.obs_dim), 0.5)
-    act = jax.jit(jax.vmap(lambda w: agents.act(params, w, jax.random.PRNGKey(0), False, hp)))
-    jax.block_until_ready(act(windows))
+    obs = jnp.full((batch, hp.obs_dim), 0.5)
+    if stepwise:
+        pi = agents.window_policy(params, False, hp)
+
+        def one(rows, o):
+            rows = tao.push_window(rows, pi.row(o))
+            return rows, pi.act(rows, jax.random.PRNGKey(0))
+        step = jax.jit(jax.vmap(one))
+        rows = jax.vmap(lambda o: tao.init_window(pi.row(o), hp.history))(obs)
+        call = lambda: step(rows, obs)
+    else:
+        windows = jnp.full((batch, hp.history, hp.obs_dim), 0.5)
+        act = jax.jit(jax.vmap(lambda w: agents.act(params, w, jax.random.PRNGKey(0), False, hp)))
+        call = lambda: act(windows)
+    jax.block_until_ready(call())
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(act(windows))
+        jax.block_until_ready(call())
         times.append(time.perf_counter() - t0)
     return float(np.median(times))

@@ -211,15 +211,21 @@ def _lstm_forward(seq, wi, wh, b, dtype):
 
     def step(carry, x_t):
         c, h = carry
-        z = pre(h, x_t)
-        i, f, o = (jax.nn.sigmoid(z[:, k * F:(k + 1) * F]) for k in (0, 1, 3))
-        g = jnp.tanh(z[:, 2 * F:3 * F])
-        c_new = f * c + i * g
-        h_new = o * jnp.tanh(c_new)
-        return (c_new, h_new), (jnp.concatenate([i, f, g, o], axis=-1), h, c_new)
+        c_new, h_new, gates = _lstm_cell(pre(h, x_t), c)
+        return (c_new, h_new), (gates, h, c_new)
 
     (_, h), saved = jax.lax.scan(step, (zero, zero), xs)
     return h, saved, wh_bf16
+
+
+def _lstm_cell(z, c):
+    """Gate pre-activations ``z (B, 4F)`` (order i, f, g, o) and cell ``c (B, F)`` -> new cell,
+    new hidden state and the gates ``(B, 4F)``, in ``nn.OptimizedLSTMCell``'s arithmetic."""
+    F = c.shape[-1]
+    i, f, o = (jax.nn.sigmoid(z[:, k * F:(k + 1) * F]) for k in (0, 1, 3))
+    g = jnp.tanh(z[:, 2 * F:3 * F])
+    c_new = f * c + i * g
+    return c_new, o * jnp.tanh(c_new), jnp.concatenate([i, f, g, o], axis=-1)
 
 
 def _lstm_fwd(seq, wi, wh, b, dtype):
@@ -278,6 +284,60 @@ class Backbone(nn.Module):
         cell = nn.OptimizedLSTMCell(self.lstm_size, recurrent_kernel_init=orthogonal_init, name="lstm")
         outputs = nn.RNN(cell)(seq)  # (B, H, lstm_size), zero initial carry
         return outputs[:, -1, :]  # final hidden state
+
+
+def lstm_kernels(lstm_params: dict) -> Tuple[jax.Array, jax.Array, jax.Array]:
+    """The LSTM's parameters (``nn.OptimizedLSTMCell``'s names, also ``BF16LSTM``'s) as its fused
+    kernels ``wi (D, 4F)``, ``wh (F, 4F)`` and bias ``b (4F,)``, gates in the order i, f, g, o."""
+    wi = jnp.concatenate([lstm_params[f"i{g}"]["kernel"] for g in "ifgo"], axis=-1)
+    wh = jnp.concatenate([lstm_params[f"h{g}"]["kernel"] for g in "ifgo"], axis=-1)
+    b = jnp.concatenate([lstm_params[f"h{g}"]["bias"] for g in "ifgo"], axis=-1)
+    return wi, wh, b
+
+
+# Acting one step at a time. A window's rows enter the backbone independently up to the LSTM's
+# input projection, so a policy that keeps those projections as its window (``tao.WindowPolicy``)
+# computes each observation's share once, when it arrives, instead of at each of the H actions
+# whose window holds it; an action is then the H recurrent steps and the head.
+
+
+def backbone_row(backbone: Backbone, variables: dict, obs: jax.Array) -> jax.Array:
+    """One observation ``(obs_dim,)`` -> its row of the acting window: the observation itself for
+    a feed-forward backbone; for the recurrent one, the LSTM's input projection of its features
+    ``(4 * lstm_size,)`` (in bf16, with the bias folded in, as ``BF16LSTM`` does)."""
+    if not backbone.recurrent:
+        return obs
+    p = variables["params"]
+    mlp = MLP(backbone.feature_sizes, None, backbone.negative_slope, backbone.precision)
+    feature = mlp.apply({"params": p["feature_mlp"]}, obs[None])  # (1, feature), as a window row
+    wi, _, b = lstm_kernels(p["lstm"])
+    if backbone.precision == "bfloat16":
+        return (_bf16_dot(feature, wi.astype(jnp.bfloat16)) + b)[0]
+    return jnp.dot(feature, wi)[0]
+
+
+def backbone_from_rows(backbone: Backbone, variables: dict, rows: jax.Array) -> jax.Array:
+    """``rows (B, H, row)`` of ``backbone_row`` -> the feature ``h (B, F)``; equal to
+    ``backbone.apply(variables, window)`` on the windows the rows came from (in float32, bit for
+    bit: the same products and flax's order of additions, tested)."""
+    if not backbone.recurrent:
+        return backbone.apply(variables, rows)
+    _, wh, b = lstm_kernels(variables["params"]["lstm"])
+    if backbone.precision == "bfloat16":
+        wh_bf16 = wh.astype(jnp.bfloat16)
+        pre = lambda h, zx: zx + _bf16_dot(h, wh_bf16)
+    else:
+        pre = lambda h, zx: (jnp.dot(h, wh) + b) + zx  # nn.OptimizedLSTMCell: (h Wh + b) + x Wi
+
+    def step(carry, zx):
+        c, h = carry
+        c, h, _ = _lstm_cell(pre(h, zx), c)
+        return (c, h), None
+
+    zero = jnp.zeros(rows.shape[:1] + wh.shape[:1], jnp.float32)
+    # unrolled: at batch 1 the loop's per-step overhead is most of an action (bench/latency.py)
+    (_, h), _ = jax.lax.scan(step, (zero, zero), jnp.swapaxes(rows, 0, 1), unroll=True)
+    return h
 
 
 class DeterministicActor(nn.Module):

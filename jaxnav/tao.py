@@ -13,6 +13,8 @@ from single stored observations.
 
 from __future__ import annotations
 
+from typing import Callable, NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -81,3 +83,25 @@ def reset_window_where(done: jax.Array, window: jax.Array, obs: jax.Array) -> ja
     """
     fresh = init_window(obs, window.shape[0]).astype(window.dtype)
     return jnp.where(done, fresh, push_window(window, obs))
+
+
+class WindowPolicy(NamedTuple):
+    """A policy as episode loops run it: ``row(obs (obs_dim,)) -> (row_dim,)`` turns each
+    observation, once, into its row of the window, and ``act(rows (H, row_dim), key) -> action``
+    reads the window of rows (built by ``init_window`` / ``push_window`` like the TAO itself).
+
+    Rows must depend on their own observation only, so that a window of rows is the window of
+    observations mapped row by row (and ``forget_past`` applies to either). With ``row`` the
+    identity, ``act`` is a policy on the TAO itself; an agent's rows hold what its network
+    computes per observation before the recurrence (``jaxnav.agents.window_policy``)."""
+
+    row: Callable
+    act: Callable
+
+
+def as_window_policy(policy) -> WindowPolicy:
+    """A ``WindowPolicy`` as is; a plain ``policy(window (H, obs_dim), key) -> action`` as the
+    window policy whose rows are the observations."""
+    if isinstance(policy, WindowPolicy):
+        return policy
+    return WindowPolicy(row=lambda obs: obs, act=policy)

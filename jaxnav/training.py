@@ -57,11 +57,13 @@ class Episode(NamedTuple):
 def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, history: int, max_steps: int) -> Episode:
     """Run one episode from (obs0, state) until it ends, acting on the TAO window.
 
-    policy(window (history, obs_dim), key) -> action (2,). `max_steps` (static, = params.max_steps_in_episode)
+    `policy`: a `tao.WindowPolicy` (its window holds rows, e.g. `agents.window_policy`), or a
+    plain policy(window (history, obs_dim), key) -> action (2,). `max_steps` (static, = params.max_steps_in_episode)
     sizes the padded buffers. A `while_loop`, so an episode that ends after 40 steps costs 40
     (under vmap: until the last episode of the batch ends).
     """
     T = max_steps
+    policy = tao.as_window_policy(policy)
     ep = Episode(
         obs=jnp.zeros((T + 1, env.obs_dim)).at[0].set(obs0),
         actions=jnp.zeros((T, 2)),
@@ -77,7 +79,7 @@ def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, histor
     def body(carry):
         ep, state, window, key, _ = carry
         key, k_act, k_step = jax.random.split(key, 3)
-        action = policy(window, k_act)
+        action = policy.act(window, k_act)
         obs, new, reward, done, info = env.step_env(k_step, state, action, params)
         t = ep.length
         ep = ep._replace(
@@ -91,9 +93,9 @@ def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, histor
             collision=info["collision"],
             path_length=ep.path_length + jnp.linalg.norm(new.pos - state.pos),
         )
-        return ep, new, tao.push_window(window, obs), key, done
+        return ep, new, tao.push_window(window, policy.row(obs)), key, done
 
-    carry = (ep, state, tao.init_window(obs0, history), key, jnp.bool_(False))
+    carry = (ep, state, tao.init_window(policy.row(obs0), history), key, jnp.bool_(False))
     return jax.lax.while_loop(lambda c: ~c[-1], body, carry)[0]
 
 
@@ -178,8 +180,7 @@ def make_train(
         hp = settings(hp)
         k_reset, k_loop = jax.random.split(key)
         obs0, state = env.reset_env(k_reset, params)
-        policy = lambda window, k: agents.act(agent_params, window, k, explore, hp)
-        return run_episode(env, params, policy, k_loop, obs0, state, H, T)
+        return run_episode(env, params, agents.window_policy(agent_params, explore, hp), k_loop, obs0, state, H, T)
 
     def init(key, hp=None) -> TrainState:
         hp = settings(hp)

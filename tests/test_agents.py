@@ -360,3 +360,53 @@ def test_act(algorithm):
     if algorithm != "tao_td3":
         last = agents.act(state.params, window[-1:], keys[0], False, hp)
         np.testing.assert_allclose(last, det[0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("algorithm,backbone,precision", [
+    ("tao_td3", "shared", "float32"), ("tao_td3", "separate", "float32"), ("td3", "shared", "float32"),
+    ("sac", "separate", "float32"), ("tao_td3", "shared", "bfloat16")])
+def test_window_policy_acts_as_the_networks_on_observation_windows(algorithm, backbone, precision):
+    # The reference is the update path's forward (flax's Backbone on whole observation windows,
+    # common.policy), which shares no code with the rows. Stepped through a 30-observation stream
+    # for 3 seeds (vmapped, as in training) and for 64 streams of one seed (as evaluation's slots),
+    # compiled at full optimisation as train.py and eval.py compile: float32 must agree bit for
+    # bit, or the committed runs would no longer replay; bf16 rounds its products in another order.
+    hp = agents.HParams(algorithm=algorithm, backbone=backbone, precision=precision)
+    full = {"xla_backend_optimization_level": 3}
+    params = jax.vmap(lambda k: agents.init(k, hp).params)(jax.random.split(jax.random.PRNGKey(0), 3))
+    leaves, tree = jax.tree.flatten(params)  # biases start at zero, where some orders of addition agree
+    noise = jax.random.split(jax.random.PRNGKey(3), len(leaves))
+    params = tree.unflatten([x + 0.05 * jax.random.normal(k, x.shape) for x, k in zip(leaves, noise)])
+    stream = jax.random.uniform(jax.random.PRNGKey(1), (3, 30, hp.obs_dim), maxval=2.0)
+
+    def stepwise(p, obs):
+        pi = agents.window_policy(p, False, hp)
+        rows = tao.init_window(pi.row(obs[0]), hp.history)
+
+        def body(rows, o):
+            rows = tao.push_window(rows, pi.row(o))
+            return rows, pi.act(rows, jax.random.PRNGKey(2))
+        return jax.lax.scan(body, rows, obs[1:])[1]
+
+    def reference(p, obs):
+        def body(window, o):
+            window = tao.push_window(window, o)
+            out = common.policy(p, window[None], hp)
+            return window, (jnp.tanh(out[0]) if hp.is_sac else out)[0]
+        return jax.lax.scan(body, tao.init_window(obs[0], hp.history), obs[1:])[1]
+
+    one = jax.tree.map(lambda a: a[0], params)
+    got = [jax.jit(jax.vmap(stepwise), compiler_options=full)(params, stream),
+           jax.jit(jax.vmap(stepwise, (None, 0)), compiler_options=full)(one, jnp.tile(stream, (22, 1, 1))[:64])]
+    want = [jax.jit(jax.vmap(reference), compiler_options=full)(params, stream),
+            jax.jit(jax.vmap(reference, (None, 0)), compiler_options=full)(one, jnp.tile(stream, (22, 1, 1))[:64])]
+    for g, w in zip(got, want):
+        assert np.abs(np.asarray(w)).max() > 0.01  # actions, not zeros
+        if precision == "float32":
+            np.testing.assert_array_equal(np.asarray(g), np.asarray(w))
+        else:
+            np.testing.assert_allclose(np.asarray(g), np.asarray(w), atol=0.03)
+    # the stateless act on a window of observations computes the same rows
+    window = tao.push_window(tao.init_window(stream[0, 0], hp.history), stream[0, 1])
+    act = jax.jit(lambda w: agents.act(one, w, jax.random.PRNGKey(2), False, hp), compiler_options=full)
+    np.testing.assert_allclose(np.asarray(act(window)), np.asarray(got[0][0, 0]), rtol=0, atol=0 if precision == "float32" else 1e-6)

@@ -175,8 +175,8 @@ def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_p
     full, present = run(None), run(1)
     for name, v in run(4).items():  # keeping all H is plain evaluation, bit for bit
         np.testing.assert_array_equal(v, full[name], err_msg=name)
-    act = evaluation.policy_fn(hp, one)
-    pol = lambda window, key: act(tao.init_window(window[-1], hp.history), key)  # written independently
+    # written independently: the stateless act on observation windows, without the rows
+    pol = lambda window, key: agents.act(one, tao.init_window(window[-1], hp.history), key, False, hp)
     want = jax.device_get(evaluation.episode_metrics(
         jax.jit(lambda k: evaluation.rollouts(env, params, pol, k, hp.history))(keys)))
     for name in ("goal", "collision", "timeout", "length"):

@@ -12,6 +12,7 @@ them beside the seeds, e.g. ``jax.vmap(update, (0, 0, 0, 0))(states, bufs, keys,
     state, metrics = update(state, buf, key, hp)  # one episode of updates (10 critic, 5 actor)
     state, metrics = maybe_update(state, buf, key, hp)   # update gated by can_update
     a = act(state.params, window, key, explore, hp)      # window (H, obs_dim) -> (2,) in [-1, 1]
+    pi = window_policy(state.params, explore, hp)        # the same, acting step by step (tao.WindowPolicy)
 
 Feed-forward agents read the last row of any window; ``hp.replay_history`` (1 for them) is
 the window length their updates sample from the replay.
@@ -24,13 +25,13 @@ from typing import Tuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav import replay
+from jaxnav import replay, tao
 from jaxnav.agents import common, sac, td3
 from jaxnav.agents.common import ALGORITHMS, BACKBONES, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
 
 __all__ = [
     "ALGORITHMS", "BACKBONES", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams", "stack_hparams", "init", "init_replay", "update",
-    "maybe_update", "can_update", "act", "empty_metrics", "common", "td3", "sac",
+    "maybe_update", "can_update", "act", "window_policy", "empty_metrics", "common", "td3", "sac",
 ]
 
 
@@ -128,6 +129,16 @@ def act(params: dict, window: jax.Array, key: jax.Array, explore, hp: HParams) -
     ``explore`` (Python or traced bool): TD3/TAO-TD3 add ``clip(N(0, 0.15), -0.5, 0.5)`` then
     clip to ``[-1, 1]``; SAC samples its policy. Otherwise the deterministic action (SAC:
     ``tanh(mean)``). Feed-forward agents use the last row of the window. ``jax.vmap`` it for
-    batches of windows.
+    batches of windows. Acting step by step, ``window_policy`` gives the same actions for less.
     """
-    return _algo(hp).act(params, window, key, explore, hp)
+    rows = jax.vmap(lambda obs: common.window_row(params, obs, hp))(window)
+    return _algo(hp).act(params, rows, key, explore, hp)
+
+
+def window_policy(params: dict, explore, hp: HParams) -> tao.WindowPolicy:
+    """``act`` for episode loops (``tao.WindowPolicy``): each observation's share of the network
+    up to the LSTM's input projection is computed once, when it arrives, and an action runs only
+    the recurrence and the head on the window of those rows. The actions equal ``act``'s on the
+    window of observations (in float32 bit for bit, tested)."""
+    return tao.WindowPolicy(row=lambda obs: common.window_row(params, obs, hp),
+                            act=lambda rows, key: _algo(hp).act(params, rows, key, explore, hp))

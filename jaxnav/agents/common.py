@@ -346,6 +346,22 @@ def policy(params: dict, window: jax.Array, hp: HParams):
     return actor_head(params["actor"], h, hp)
 
 
+def _actor_backbone(params: dict, hp: HParams) -> dict:
+    return params["critic"]["backbone"] if hp.backbone == "shared" else params["actor"]["backbone"]
+
+
+def window_row(params: dict, obs: jax.Array, hp: HParams) -> jax.Array:
+    """One observation ``(obs_dim,)`` -> its row of the acting window (``networks.backbone_row``
+    of the backbone the actor reads)."""
+    return networks.backbone_row(backbone_module(hp), _actor_backbone(params, hp), obs)
+
+
+def policy_on_rows(params: dict, rows: jax.Array, hp: HParams):
+    """``policy`` on windows of rows ``(B, H, row_dim)`` (``window_row`` of each observation)."""
+    h = networks.backbone_from_rows(backbone_module(hp), _actor_backbone(params, hp), rows)
+    return actor_head(params["actor"], h, hp)
+
+
 # ------------------------------------------------------------------ optimisers
 
 

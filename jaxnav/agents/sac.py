@@ -91,8 +91,9 @@ def actor_step(
     }
 
 
-def act(params: dict, window: jax.Array, key: jax.Array, explore, hp: HParams) -> jax.Array:
-    """Action ``(A,)``: a policy sample when ``explore``, else the deterministic ``tanh(mean)``."""
-    mean, log_std = common.policy(params, window[None], hp)
+def act(params: dict, rows: jax.Array, key: jax.Array, explore, hp: HParams) -> jax.Array:
+    """Action ``(A,)`` for one window of rows ``(H, row_dim)``: a policy sample when ``explore``,
+    else the deterministic ``tanh(mean)``."""
+    mean, log_std = common.policy_on_rows(params, rows[None], hp)
     sampled, _ = networks.sample_tanh_gaussian(key, mean[0], log_std[0])
     return jnp.where(explore, sampled, jnp.tanh(mean[0]))

@@ -75,10 +75,11 @@ def actor_step(
     return state, {"actor_loss": loss}
 
 
-def act(params: dict, window: jax.Array, key: jax.Array, explore, hp: HParams) -> jax.Array:
-    """Action ``(A,)`` in ``[-1, 1]`` for one window ``(H, obs_dim)``: ``pi(O)``, plus Gaussian
-    noise ``clip(N(0, 0.15), -0.5, 0.5)`` and a clip to ``[-1, 1]`` when ``explore``."""
-    a = common.policy(params, window[None], hp)[0]
+def act(params: dict, rows: jax.Array, key: jax.Array, explore, hp: HParams) -> jax.Array:
+    """Action ``(A,)`` in ``[-1, 1]`` for one window of rows ``(H, row_dim)`` (``common.window_row``
+    of each observation): ``pi(O)``, plus Gaussian noise ``clip(N(0, 0.15), -0.5, 0.5)`` and a
+    clip to ``[-1, 1]`` when ``explore``."""
+    a = common.policy_on_rows(params, rows[None], hp)[0]
     noise = jnp.clip(
         hp.exploration_std * jax.random.normal(key, a.shape, a.dtype),
         -hp.exploration_clip,
