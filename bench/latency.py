@@ -1,35 +1,49 @@
 """Inference latency per action of each algorithm's deterministic policy, jitted and warm.
 
-    python bench/latency.py
+    python bench/latency.py [--rounds 5]
 
 Latency does not depend on the weights' values, so freshly initialised policies of the paper's
-sizes are timed, in float32 and in bfloat16 (`HParams.precision`) back to back. "step" is what a
-UAV (and every episode loop here) pays per action: the new observation's row, its push into the
-window of rows, the action (`agents.window_policy`); "window" is `agents.act` on a whole window of
-observations. The last lines are the step / window speed-up and the bfloat16 / float32 speed-up. The paper reports ≈0.3 ms for TD3 and SAC and ≈100x that for TAO-TD3 (A100).
+sizes are timed, in float32 and in bfloat16 (`HParams.precision`) back to back. Each figure is an
+action with the window's update that comes with it, what a UAV (and every episode loop here) pays:
+"step" pushes the new observation's row into the window of rows and acts on it
+(`agents.window_policy`, how the loops act since session 11); "window" pushes the observation into
+the window of observations and runs `agents.act` on it (how they acted before; for feed-forward
+agents the two are the same program). The last lines are the step / window speed-up and the
+bfloat16 / float32 speed-up. The paper reports ≈0.3 ms for TD3 and SAC and ≈100x that for TAO-TD3 (A100).
 """
+import argparse
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
+import numpy as np  # noqa: E402
 
 from jaxnav import agents, evaluation, networks  # noqa: E402
 
 
 def main() -> None:
-    print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; medians of 200 calls")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rounds", type=int, default=5,
+                        help="alternating rounds of every variant; each figure is the median over rounds")
+    args = parser.parse_args()
+    print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; per round the median of "
+          f"200 calls (batch 1) or 50 (batch 1024), then the median of {args.rounds} alternating rounds")
     print(f"{'algo':>8} {'precision':>9} {'acting':>7} {'batch 1 (ms/action)':>20} {'batch 1024 (µs/action)':>24}")
     times = {}
     for algo in agents.ALGORITHMS:
         for precision in networks.PRECISIONS:
             hp = agents.HParams(algorithm=algo, precision=precision)
             params = evaluation.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
-            for acting in ("step", "window"):
-                stepwise = acting == "step"
-                one = evaluation.action_latency(hp, params, 1, stepwise=stepwise)
-                many = evaluation.action_latency(hp, params, 1024, repeats=20, stepwise=stepwise)
+            rounds = {acting: [] for acting in ("step", "window")}
+            for _ in range(args.rounds):
+                for acting in rounds:  # alternating, so that a slow stretch of a shared machine hits both
+                    stepwise = acting == "step"
+                    rounds[acting].append((evaluation.action_latency(hp, params, 1, stepwise=stepwise),
+                                           evaluation.action_latency(hp, params, 1024, repeats=50, stepwise=stepwise)))
+            for acting, r in rounds.items():
+                one, many = np.median(np.array(r), axis=0)
                 times[algo, precision, acting] = (one, many)
                 print(f"{algo:>8} {precision:>9} {acting:>7} {one * 1e3:>20.3f} {many / 1024 * 1e6:>24.2f}", flush=True)
     ratio = lambda a, b: " ".join(f"{x / y:.2f}x" for x, y in zip(times[a], times[b]))

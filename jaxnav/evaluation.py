@@ -282,30 +282,27 @@ def _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding):
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200, stepwise: bool = True) -> float:
-    """Median seconds of one jitted, warm deterministic action for each of `batch` UAVs.
-    Independent of the weights' values. `stepwise` (what episode loops and a flying UAV pay): the
-    new observation's row, its push into the window of rows and the action
-    (`agents.window_policy`); else `agents.act` on a whole window of observations (H, obs_dim)."""
+    """Median seconds of one jitted, warm deterministic action for each of `batch` UAVs, with the
+    window's update that comes with it (what episode loops and a flying UAV pay). Independent of
+    the weights' values. `stepwise`: the new observation's row pushed into the window of rows, then
+    the action (`agents.window_policy`); else the observation pushed into the window of
+    observations, then `agents.act` on it."""
     import time
 
     obs = jnp.full((batch, hp.obs_dim), 0.5)
-    if stepwise:
-        pi = agents.window_policy(params, False, hp)
+    pi = agents.window_policy(params, False, hp) if stepwise else tao.as_window_policy(
+        lambda window, key: agents.act(params, window, key, False, hp))
 
-        def one(rows, o):
-            rows = tao.push_window(rows, pi.row(o))
-            return rows, pi.act(rows, jax.random.PRNGKey(0))
-        step = jax.jit(jax.vmap(one))
-        rows = jax.vmap(lambda o: tao.init_window(pi.row(o), hp.history))(obs)
-        call = lambda: step(rows, obs)
-    else:
-        windows = jnp.full((batch, hp.history, hp.obs_dim), 0.5)
-        act = jax.jit(jax.vmap(lambda w: agents.act(params, w, jax.random.PRNGKey(0), False, hp)))
-        call = lambda: act(windows)
-    jax.block_until_ready(call())
+    def one(rows, o):
+        rows = tao.push_window(rows, pi.row(o))
+        return rows, pi.act(rows, jax.random.PRNGKey(0))
+
+    step = jax.jit(jax.vmap(one))
+    rows = jax.vmap(lambda o: tao.init_window(pi.row(o), hp.history))(obs)
+    jax.block_until_ready(step(rows, obs))
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(call())
+        jax.block_until_ready(step(rows, obs))
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
