@@ -54,6 +54,8 @@ for algo in td3 sac; do
   cp -r "$out/policy" "results/policies/v1/$name"
   python eval.py --episodes 3000 --env all-v1 --algos "$algo" --policies "results/policies/v1/$name" \
     --out "results/eval/v1_separate_$algo"
+  python scripts/census.py --policies "results/policies/v1/$name" --algos "$algo" --env static3-v1 training-v1 \
+    --episodes 1000 --seed 0 --policy-seed 0 --out "results/eval/census_v1_separate_$algo.json"
 done
 python scripts/report_tables.py --eval results/eval/v1/eval.json results/eval/v1_sac/eval.json \
   results/eval/v1_separate_td3/eval.json results/eval/v1_separate_sac/eval.json \
