@@ -335,7 +335,7 @@ def backbone_from_rows(backbone: Backbone, variables: dict, rows: jax.Array) -> 
         return (c, h), None
 
     zero = jnp.zeros(rows.shape[:1] + wh.shape[:1], jnp.float32)
-    # unrolled: at batch 1 the loop's per-step overhead is most of an action (bench/latency.py)
+    # unrolled: faster than unroll=1 or 4 in `bench/train_profile.py --rollout-only` (session 11)
     (_, h), _ = jax.lax.scan(step, (zero, zero), jnp.swapaxes(rows, 0, 1), unroll=True)
     return h
 
