@@ -3,7 +3,8 @@ checkpoints, export.
 
 Each compiled program (`Run.train_and_evaluate`) runs `chunk_episodes` episodes (default 1,000)
 as blocks of `eval_every` episodes, each followed by its evaluation, and prints the progress line
-from inside (`jax.debug.callback`); the host then writes the CSV rows and a checkpoint.
+from inside (`jax.debug.callback`; a one-block program prints on return); the host then writes
+the CSV rows and a checkpoint.
 
 `run(config, out_dir, resume)` is what `train.py` calls. The run folder holds
 `config.json`, `metrics.csv` (one row per seed per evaluation), `train_log.csv` (per chunk,
@@ -170,14 +171,20 @@ class Run:
         def one(ts, key):
             ts, log = chunk(ts, hp)
             ev = evaluate(ts.agent.params, key)
-            summary = {k: v.mean() for k, v in ev.items()}
-            summary["goal_by_config"] = ev["goal_rate"].reshape(-1, seeds).mean(1)
-            jax.debug.callback(self._report, ts.episode.min(), summary)
+            if blocks > 1:  # a one-block program reports on return instead: see `report_on_return`
+                jax.debug.callback(self._report, ts.episode.min(), _summary(ev, seeds))
             return ts, (log, ev)
 
         ts, (log, ev) = jax.lax.scan(one, ts, keys)
         # log: (blocks, rows, block) -> (rows, blocks * block), as `chunk` gives it
         return ts, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1).reshape(x.shape[1], -1), log), ev
+
+    def report_on_return(self, episode: int, ev: dict) -> None:
+        """The progress of a one-block program, from its evaluation `ev` {name: (1, rows)} on the
+        host: the program ends with that evaluation, so the line comes at the same moment as from
+        inside, and the program holds no host callback, which JAX's persistent compilation cache
+        refuses to keep (so restarts and repeated runs with `chunk_episodes == eval_every` reuse it)."""
+        self._report(episode, _summary({k: v[0] for k, v in ev.items()}, self.config.seeds))
 
     def _each(self, fn):
         """`fn` vmapped over rows, each device running its own rows (devices never wait for each other)."""
@@ -218,6 +225,14 @@ class Run:
         settings, seeds = self.config.settings(), self.config.seeds
         tag = (lambda c: {}) if not self.config.sweep else (lambda c: {"config": c, **settings[c]})
         return [{**tag(r // seeds), "seed": r % seeds} for r in range(self.config.rows)]
+
+
+def _summary(ev: dict, seeds: int) -> dict:
+    """The progress line's figures from one evaluation {name: (rows,)}: means over the rows, and
+    the goal rate per configuration (jax or numpy arrays)."""
+    summary = {k: v.mean() for k, v in ev.items()}
+    summary["goal_by_config"] = ev["goal_rate"].reshape(-1, seeds).mean(1)
+    return summary
 
 
 def save_checkpoint(out_dir: str, ts: training.TrainState) -> None:
@@ -385,7 +400,7 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
     tags = runner.row_tags()
     t_start, done_start = time.time(), done
 
-    def progress(episode, summary):  # printed from inside the program after each evaluation
+    def progress(episode, summary):  # after each evaluation: from inside the program, or on its return
         rate = (episode - done_start) / (time.time() - t_start)
         eta = (config.episodes - episode) / max(rate, 1e-9)
         log(f"episode {episode:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
@@ -399,6 +414,8 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
             blocks, block = _next_chunk(config, done)
             ts_next, chunk, ev = runner.train_and_evaluate(ts, done, blocks, block)
             chunk, ev = distributed.to_host(chunk), distributed.to_host(ev)
+            if blocks == 1:
+                runner.report_on_return(done + block, ev)
             _check_finite(chunk, done, tags)  # before anything of this chunk is kept
             ts = ts_next
             for b in range(blocks):

@@ -42,9 +42,9 @@ sys.exit(train.main(sys.argv[1:]))
 
 
 def _start(out, tmp_path, log="log", **die):
-    # A persistent compilation cache makes each restart cheap; it does not change what runs.
-    env = {**os.environ, "JAX_PLATFORMS": "cpu", "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "xla-cache"),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", **{k: str(v) for k, v in die.items()}}
+    # The suite's persistent compilation cache (conftest, inherited) makes each restart cheap:
+    # a program of one block holds no host callback, so the cache keeps it.
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", **{k: str(v) for k, v in die.items()}}
     return subprocess.Popen([sys.executable, "-c", DRIVER, *TINY, "--out", str(out), "--resume"],
                             cwd=ROOT, env=env, stdout=open(tmp_path / f"{log}.out", "w"), stderr=subprocess.PIPE,
                             text=True)
