@@ -7,6 +7,14 @@ episode `--upto` (30 maps each, every seed), mean across seeds ± the 95% interv
 means; then B − A with a Welch 95% interval. An evaluation's maps depend only on its episode
 number, so both runs meet the same maps. Used to show that a setting that should not change
 learning (e.g. `--precision bfloat16`) does not, by a criterion fixed before the run.
+
+Two Monte Carlo evaluations (eval.py's eval.json, `FILE:ALGO` where the file holds several
+algorithms) the same way, scenario by scenario, from their per-seed rates:
+
+    python scripts/compare_runs.py results/eval/eval.json:sac results/eval/separate_sac/eval.json
+
+Both must come from the same episodes (count and evaluation seed), so that the difference is the
+policies'. A report from before world versions names v0 scenarios bare; they are read as v0.
 """
 from __future__ import annotations
 
@@ -22,6 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from jaxnav.evaluation import across_seeds  # noqa: E402
+from jaxnav.scenarios import full_name  # noqa: E402
 from report_tables import END_METRICS, last_evaluations, run_rows  # noqa: E402
 
 
@@ -43,13 +52,60 @@ def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, dof) * math.sqrt(va + vb))
 
 
+def monte_carlo(spec: str) -> tuple[dict, str, dict]:
+    """`FILE[:ALGO]` -> (eval.json, algorithm, {scenario (versioned): {metric: (seeds,)}})."""
+    path, _, algo = spec.partition(":") if not os.path.exists(spec) else (spec, "", "")
+    with open(path) as f:
+        report = json.load(f)
+    found = sorted({a for per_algo in report["results"].values() for a in per_algo})
+    if not algo:
+        if len(found) != 1:
+            raise SystemExit(f"{path} holds {', '.join(found)}: name one as {path}:ALGO")
+        algo = found[0]
+    elif algo not in found:
+        raise SystemExit(f"{path} has no {algo!r} (it holds {', '.join(found)})")
+    rates = {full_name(env, "v0"): {m: np.asarray(v) for m, v in per_algo[algo]["per_seed"].items()}
+             for env, per_algo in report["results"].items() if algo in per_algo}
+    return report, algo, rates
+
+
+def compare_monte_carlo(spec_a: str, spec_b: str) -> None:
+    (ra, algo_a, a), (rb, algo_b, b) = monte_carlo(spec_a), monte_carlo(spec_b)
+    for key in ("episodes", "seed"):
+        if ra[key] != rb[key]:
+            raise SystemExit(f"the evaluations differ: {key} {ra[key]} against {rb[key]} (not the same episodes)")
+    scenarios = [env for env in a if env in b]
+    if not scenarios:
+        raise SystemExit(f"no scenario in common: {', '.join(a)} against {', '.join(b)}")
+    print(f"Monte Carlo, {ra['episodes']} episodes per scenario (evaluation seed {ra['seed']}), "
+          "mean across seeds ± 95% interval")
+    print(f"A: {algo_a} ({spec_a}); B: {algo_b} ({spec_b})")
+    print("| scenario | metric | A | B | B − A (Welch 95%) |")
+    print("|---|---|---|---|---|")
+    for env in scenarios:
+        for m in END_METRICS:
+            sa, sb = across_seeds(a[env][m]), across_seeds(b[env][m])
+            d, h = welch(a[env][m], b[env][m])
+            print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± "
+                  f"{sb['ci95']:.3f} (n={sb['n']}) | {d:+.3f} ± {h:.3f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_a")
-    parser.add_argument("run_b")
-    parser.add_argument("--upto", type=int, required=True, help="last episode considered (both runs)")
-    parser.add_argument("--last", type=int, default=10, help="evaluations averaged per seed")
+    parser.add_argument("run_a", help="run folder, or eval.json[:ALGO]")
+    parser.add_argument("run_b", help="the same kind as run_a")
+    parser.add_argument("--upto", type=int, help="last episode considered (both runs; runs only)")
+    parser.add_argument("--last", type=int, default=10, help="evaluations averaged per seed (runs only)")
     args = parser.parse_args()
+    evals = [a.split(":")[0].endswith(".json") for a in (args.run_a, args.run_b)]
+    if any(evals):
+        if not all(evals):
+            parser.error("compare two run folders or two eval.json files, not one of each")
+        if args.upto is not None:
+            parser.error("--upto is for run folders (a Monte Carlo has no episodes of training)")
+        return compare_monte_carlo(args.run_a, args.run_b)
+    if args.upto is None:
+        parser.error("--upto is required for run folders")
     a, span = per_seed(args.run_a, args.upto, args.last)
     b, span_b = per_seed(args.run_b, args.upto, args.last)
     if span != span_b:

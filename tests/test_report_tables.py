@@ -133,3 +133,65 @@ def test_a_report_from_before_world_versions_lines_up_with_a_versioned_one(tmp_p
         assert "–" not in _row(text, "goal_rate", name)  # both columns filled on the same rows
     assert "| static1 |" not in text
     assert "| static1 |" in _run("--eval", old)  # alone, a report keeps its own names
+
+
+def _compare(*args, check=True):
+    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "compare_runs.py"), *args],
+                          capture_output=True, text=True, check=check)
+
+
+def _welch_reference(a, b):
+    """B − A and the half-width of scipy's Welch 95% interval (an independent computation)."""
+    from scipy import stats
+    ci = stats.ttest_ind(b, a, equal_var=False).confidence_interval(0.95)
+    return (ci.high + ci.low) / 2, (ci.high - ci.low) / 2
+
+
+def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(tmp_path):
+    rng = np.random.default_rng(0)
+    rates = {name: {m: rng.uniform(0.0, 0.3 if m != "goal_rate" else 1.0, (10, 4)) for m in
+                    ("goal_rate", "collision_rate", "timeout_rate")} for name in ("a", "b")}
+    for name in ("a", "b"):  # two runs: 10 seeds, evaluations at episodes 100..400
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text(json.dumps({"algorithm": "td3", "hp": {}}))
+        with open(tmp_path / name / "metrics.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["episode", "seed", *rates[name]])
+            w.writeheader()
+            for e in range(4):
+                for s in range(10):
+                    w.writerow({"episode": 100 * (e + 1), "seed": s, **{m: v[s, e] for m, v in rates[name].items()}})
+    text = _compare(str(tmp_path / "a"), str(tmp_path / "b"), "--upto", "300", "--last", "2").stdout
+    assert "episodes 200..300" in text
+    for m in rates["a"]:  # per seed, the mean of the evaluations at 200 and 300
+        d, h = _welch_reference(rates["a"][m][:, 1:3].mean(1), rates["b"][m][:, 1:3].mean(1))
+        assert next(line for line in text.splitlines() if line.startswith(f"| {m} |")).endswith(f"| {d:+.3f} ± {h:.3f} |")
+
+    def write(name, results, episodes=3000):  # eval.json as eval.py writes it (the parts read)
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps({"episodes": episodes, "seed": 0, "results": {
+            env: {algo: {"per_seed": {m: list(v) for m, v in per_seed.items()}} for algo, per_seed in per_algo.items()}
+            for env, per_algo in results.items()}}))
+        return str(path)
+
+    per_seed = {k: {m: v[:, i] for m, v in rates[k].items()} for k, i in (("a", 0), ("b", 1))}
+    # A report from before world versions (bare names, several algorithms) against a versioned one.
+    old = write("old", {"training": {"tao_td3": per_seed["a"], "sac": per_seed["b"]}, "static1": {"sac": per_seed["b"]}})
+    new = write("new", {"training-v0": {"sac": per_seed["b"]}, "training-v1": {"sac": per_seed["a"]}})
+    text = _compare(f"{old}:tao_td3", new).stdout
+    assert "training-v1" not in text and "static1" not in text  # only the scenarios both hold
+    for m in per_seed["a"]:
+        d, h = _welch_reference(per_seed["a"][m], per_seed["b"][m])
+        assert next(line for line in text.splitlines() if line.startswith(f"| training-v0 | {m} |")).endswith(
+            f"| {d:+.3f} ± {h:.3f} |")
+    same = [line for line in _compare(f"{old}:sac", new).stdout.splitlines() if line.startswith("| training-v0 |")]
+    assert len(same) == 3 and all("| +0.000 ± " in line for line in same)  # the same per-seed rates
+
+    for args, message in [((old, new), "holds sac, tao_td3: name one as"),
+                          ((f"{old}:td3", new), "has no 'td3'"),
+                          ((f"{old}:sac", write("longer", {"training-v0": {"sac": per_seed["b"]}}, episodes=1000)),
+                           "episodes 3000 against 1000"),
+                          ((f"{old}:sac", str(tmp_path / "a")), "not one of each"),
+                          ((f"{old}:sac", new, "--upto", "300"), "--upto is for run folders"),
+                          ((str(tmp_path / "a"), str(tmp_path / "b")), "--upto is required")]:
+        out = _compare(*args, check=False)
+        assert out.returncode != 0 and message in out.stderr, (args, out.stderr)

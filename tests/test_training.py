@@ -188,35 +188,25 @@ def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_chec
     assert open(tmp_path / "metrics.csv").read().count("\n") == 1 + 2  # header + 2 seeds at episode 2
 
 
-def test_a_one_block_program_prints_on_return_and_is_kept_by_the_persistent_compilation_cache(tmp_path):
-    """JAX's persistent cache (the suite keeps one, see conftest) refuses programs with host
-    callbacks: a program of one block reports after it returns, so the cache keeps it; a program
-    of several blocks prints from inside and is not kept. Both print every evaluation in order."""
-    cache = os.environ["JAX_COMPILATION_CACHE_DIR"]
-    kept = lambda: sorted(f for f in os.listdir(cache) if f.startswith("jit__train_and_evaluate-"))
-    # eval_episodes=3: programs no other test compiles, so each one's entry is new
-    base = dict(algorithm="td3", seeds=2, eval_every=2, eval_episodes=3, hp=TINY)
-    runner = Run(RunConfig(**base, episodes=2))
-    for episodes, chunk, new_entries in [(4, 2, 1), (4, 4, 0)]:
-        before, lines = kept(), []
-        run(RunConfig(**base, episodes=episodes, chunk_episodes=chunk), str(tmp_path / str(chunk)),
-            log=lambda m, **k: lines.append(m), runner=runner)
-        assert [int(m.split()[1].split("/")[0]) for m in lines if m.startswith("episode")] == [2, 4]
-        assert len(kept()) - len(before) == new_entries, (chunk, before, kept())
-    assert (tmp_path / "2" / "metrics.csv").read_text() == (tmp_path / "4" / "metrics.csv").read_text()
-
-
 def test_evaluations_inside_the_program_give_the_same_run_whatever_the_chunk(tmp_path):
     """A run's results do not depend on how many episodes (and evaluations) one program holds: one
     evaluation per program, all of them in one, and a stop-and-resume between programs of a third
-    size give the same CSVs and final state; every evaluation prints its progress line, from
-    inside the program, in order."""
-    base = dict(algorithm="td3", seeds=2, episodes=7, eval_every=2, eval_episodes=2, hp=TINY)
+    size give the same CSVs and final state; every evaluation prints its progress line in order,
+    from inside the program or, for a program of one block, on its return. JAX's persistent cache
+    (the suite keeps one, see conftest) refuses programs with host callbacks, so it keeps the
+    one-block programs (reporting on return) and not the others (printing from inside)."""
+    # eval_episodes=3: programs no other test compiles, so the cache entries counted are this test's
+    base = dict(algorithm="td3", seeds=2, episodes=7, eval_every=2, eval_episodes=3, hp=TINY)
+    cache = os.environ["JAX_COMPILATION_CACHE_DIR"]
+    kept = lambda: {f for f in os.listdir(cache) if f.startswith("jit__train_and_evaluate-")}
     # Episodes and chunks do not enter the compiled functions, so the three runs share them; each
     # program shape (blocks x block) still compiles on its own.
     runner = Run(RunConfig(**base))
     outputs = {}
-    for name, chunk in [("per_eval", 2), ("one_program", None), ("resumed", 4)]:
+    # per_eval: programs (1 x 2) and (1 x 1), both new and kept; one_program: (3 x 2), not kept,
+    # then (1 x 1) again; resumed: (2 x 2), not kept, then (1 x 2) and (1 x 1) again.
+    for (name, chunk), new_entries in zip([("per_eval", 2), ("one_program", None), ("resumed", 4)], [2, 0, 0]):
+        before = kept()
         config = RunConfig(**base, chunk_episodes=chunk)
         lines = []
         out = str(tmp_path / name)
@@ -229,6 +219,7 @@ def test_evaluations_inside_the_program_give_the_same_run_whatever_the_chunk(tmp
         progress = [int(m.split()[1].split("/")[0]) for m in lines if m.startswith("episode")]
         assert progress == ([6, 7] if name == "resumed" else [2, 4, 6, 7]), lines
         outputs[name] = (ts, *(open(os.path.join(out, f)).read() for f in ("metrics.csv", "train_log.csv")))
+        assert len(kept() - before) == new_entries, (name, sorted(kept() - before))
     ref = outputs["per_eval"]
     assert ref[1].count("\n") == 1 + 4 * 2  # header + 4 evaluations x 2 seeds
     for name in ("one_program", "resumed"):
