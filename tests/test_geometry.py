@@ -204,18 +204,30 @@ def test_nearest_segment_degenerate_cases():
 cast_rings = jax.jit(geometry.cast_rays_rings)
 
 
+# Compiled once per vertex cap: run op by op, a scene's polygons cost about a thousand small
+# compilations (one per operation and shape), most of this module's time.
+_star_polygons = jax.jit(jax.vmap(lambda k, a, m, V: geometry.star_polygon(k, a, m, V, 0.6, 0.8, 0.15, 2.0),
+                                  (0, 0, 0, None)), static_argnums=3)
+_MAX_RINGS = 9
+
+
 def _ring_scene(rng, R: int, V: int):
-    """R random star polygons padded to V vertices, about a third absent -> rings, num_vertices."""
+    """R (at most 9) random star polygons padded to V vertices, about a third absent -> rings,
+    num_vertices. Drawn as 9 rows whatever R (rows are independent), so that one program serves
+    every R."""
     keys = jax.random.split(jax.random.PRNGKey(int(rng.integers(1 << 30))), R)
     n = rng.integers(3, V + 1, R)
-    shapes = jax.vmap(lambda k, a, m: geometry.star_polygon(k, a, m, V, 0.6, 0.8, 0.15, 2.0))(
-        keys, jnp.asarray(rng.uniform(0.5, 4.0, R), jnp.float32), jnp.asarray(n))
+    pad = lambda x: np.concatenate([x, np.repeat(x[-1:], _MAX_RINGS - R, 0)])
+    shapes = _star_polygons(pad(np.asarray(keys)), pad(rng.uniform(0.5, 4.0, R).astype(np.float32)), pad(n), V)[:R]
     rings = np.asarray(shapes) + rng.uniform(0, 10, (R, 1, 2)).astype(np.float32)
     return rings, np.where(rng.random(R) < 0.7, n, 0).astype(np.int32)
 
 
+_polygon_edges = jax.jit(jax.vmap(geometry.polygon_edges))
+
+
 def _ring_edges(rings, num_vertices):
-    segs, mask = jax.vmap(geometry.polygon_edges)(jnp.asarray(rings), jnp.asarray(num_vertices))
+    segs, mask = _polygon_edges(jnp.asarray(rings), jnp.asarray(num_vertices))
     return segs.reshape(-1, 2, 2), mask.reshape(-1)
 
 
