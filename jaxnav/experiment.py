@@ -171,7 +171,7 @@ class Run:
         def one(ts, key):
             ts, log = chunk(ts, hp)
             ev = evaluate(ts.agent.params, key)
-            if blocks > 1:  # a one-block program reports on return instead: see `report_on_return`
+            if _prints_inside(blocks):
                 jax.debug.callback(self._report, ts.episode.min(), _summary(ev, seeds))
             return ts, (log, ev)
 
@@ -225,6 +225,12 @@ class Run:
         settings, seeds = self.config.settings(), self.config.seeds
         tag = (lambda c: {}) if not self.config.sweep else (lambda c: {"config": c, **settings[c]})
         return [{**tag(r // seeds), "seed": r % seeds} for r in range(self.config.rows)]
+
+
+def _prints_inside(blocks: int) -> bool:
+    """Whether a program of `blocks` evaluations prints its progress from inside; a one-block
+    program reports on return instead (`Run.report_on_return`)."""
+    return blocks > 1
 
 
 def _summary(ev: dict, seeds: int) -> dict:
@@ -414,7 +420,7 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
             blocks, block = _next_chunk(config, done)
             ts_next, chunk, ev = runner.train_and_evaluate(ts, done, blocks, block)
             chunk, ev = distributed.to_host(chunk), distributed.to_host(ev)
-            if blocks == 1:
+            if not _prints_inside(blocks):
                 runner.report_on_return(done + block, ev)
             _check_finite(chunk, done, tags)  # before anything of this chunk is kept
             ts = ts_next

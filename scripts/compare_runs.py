@@ -52,9 +52,15 @@ def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, dof) * math.sqrt(va + vb))
 
 
+def eval_spec(spec: str) -> tuple[str, str]:
+    """`FILE[:ALGO]` -> (FILE, ALGO or ""); FILE is an eval.json exactly when it ends in .json."""
+    path, _, algo = spec.partition(":") if not os.path.exists(spec) else (spec, "", "")
+    return path, algo
+
+
 def monte_carlo(spec: str) -> tuple[dict, str, dict]:
     """`FILE[:ALGO]` -> (eval.json, algorithm, {scenario (versioned): {metric: (seeds,)}})."""
-    path, _, algo = spec.partition(":") if not os.path.exists(spec) else (spec, "", "")
+    path, algo = eval_spec(spec)
     with open(path) as f:
         report = json.load(f)
     found = sorted({a for per_algo in report["results"].values() for a in per_algo})
@@ -97,7 +103,7 @@ def main() -> None:
     parser.add_argument("--upto", type=int, help="last episode considered (both runs; runs only)")
     parser.add_argument("--last", type=int, default=10, help="evaluations averaged per seed (runs only)")
     args = parser.parse_args()
-    evals = [a.split(":")[0].endswith(".json") for a in (args.run_a, args.run_b)]
+    evals = [eval_spec(a)[0].endswith(".json") for a in (args.run_a, args.run_b)]
     if any(evals):
         if not all(evals):
             parser.error("compare two run folders or two eval.json files, not one of each")
