@@ -4,7 +4,8 @@
 
 For each run: the goal, collision and timeout rates of the last `--last` evaluations at or before
 episode `--upto` (30 maps each, every seed), mean across seeds ± the 95% interval of the per-seed
-means; then B − A with a Welch 95% interval. An evaluation's maps depend only on its episode
+means; then B − A with a Welch 95% interval. With `--blocks`, the same for every block of `--last`
+consecutive evaluations up to `--upto`, in one table (the learning curves side by side). An evaluation's maps depend only on its episode
 number, so both runs meet the same maps. Used to show that a setting that should not change
 learning (e.g. `--precision bfloat16`) does not, by a criterion fixed before the run.
 
@@ -102,6 +103,8 @@ def main() -> None:
     parser.add_argument("run_b", help="the same kind as run_a")
     parser.add_argument("--upto", type=int, help="last episode considered (both runs; runs only)")
     parser.add_argument("--last", type=int, default=10, help="evaluations averaged per seed (runs only)")
+    parser.add_argument("--blocks", action="store_true",
+                        help="every block of --last evaluations up to --upto, not only the last (runs only)")
     args = parser.parse_args()
     evals = [eval_spec(a)[0].endswith(".json") for a in (args.run_a, args.run_b)]
     if any(evals):
@@ -112,23 +115,47 @@ def main() -> None:
         return compare_monte_carlo(args.run_a, args.run_b)
     if args.upto is None:
         parser.error("--upto is required for run folders")
-    a, span = per_seed(args.run_a, args.upto, args.last)
-    b, span_b = per_seed(args.run_b, args.upto, args.last)
-    if span != span_b:
-        raise SystemExit(f"the runs' evaluations differ: episodes {span} against {span_b}")
+    if args.blocks:
+        # Blocks both runs have evaluated: one still training is compared as far as it got.
+        evaluated = sorted(set.intersection(*({int(r["episode"]) for r in run_rows(run)[1]}
+                                              for run in (args.run_a, args.run_b))))
+        ends = [e for e in evaluated[args.last - 1::args.last] if e <= args.upto]
+        if not ends:
+            raise SystemExit(f"the runs have no {args.last} evaluations in common at or before episode {args.upto}")
+    else:
+        ends = [args.upto]
+    compared = []
+    for end in ends:
+        a, span = per_seed(args.run_a, end, args.last)
+        b, span_b = per_seed(args.run_b, end, args.last)
+        if span != span_b:
+            raise SystemExit(f"the runs' evaluations differ: episodes {span} against {span_b}")
+        compared.append((span, a, b))
+
     def label(run):
         with open(os.path.join(run, "config.json")) as f:
             return f"{os.path.basename(os.path.normpath(run))} ({json.load(f)['hp'] or 'defaults'})"
 
-    print(f"evaluations at episodes {span[0]}..{span[1]}, mean across seeds ± 95% interval")
-    print(f"| metric | A: {label(args.run_a)} | B: {label(args.run_b)} | B − A (Welch 95%) |")
-    print("|---|---|---|---|")
-    for m in END_METRICS:
+    def cells(a, b, m):
         sa, sb = across_seeds(a[m]), across_seeds(b[m])
         d, h = welch(a[m], b[m])
-        print(f"| {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± {sb['ci95']:.3f} "
-              f"(n={sb['n']}) | {d:+.3f} ± {h:.3f} |")
+        return (f"{sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± {sb['ci95']:.3f} "
+                f"(n={sb['n']}) | {d:+.3f} ± {h:.3f} |")
 
+    if not args.blocks:
+        span, a, b = compared[0]
+        print(f"evaluations at episodes {span[0]}..{span[1]}, mean across seeds ± 95% interval")
+        print(f"| metric | A: {label(args.run_a)} | B: {label(args.run_b)} | B − A (Welch 95%) |")
+        print("|---|---|---|---|")
+        for m in END_METRICS:
+            print(f"| {m} | {cells(a, b, m)}")
+        return
+    print(f"blocks of {args.last} evaluations up to episode {compared[-1][0][1]}, mean across seeds ± 95% interval")
+    print(f"| episodes | metric | A: {label(args.run_a)} | B: {label(args.run_b)} | B − A (Welch 95%) |")
+    print("|---|---|---|---|---|")
+    for span, a, b in compared:
+        for m in END_METRICS:
+            print(f"| {span[0]}..{span[1]} | {m} | {cells(a, b, m)}")
 
 if __name__ == "__main__":
     main()

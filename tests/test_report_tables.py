@@ -165,6 +165,20 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
     for m in rates["a"]:  # per seed, the mean of the evaluations at 200 and 300
         d, h = _welch_reference(rates["a"][m][:, 1:3].mean(1), rates["b"][m][:, 1:3].mean(1))
         assert next(line for line in text.splitlines() if line.startswith(f"| {m} |")).endswith(f"| {d:+.3f} ± {h:.3f} |")
+    # Blocks: every pair of evaluations, as far as both runs got (c stopped after episode 200).
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "config.json").write_text((tmp_path / "b" / "config.json").read_text())
+    (tmp_path / "c" / "metrics.csv").write_text("".join((tmp_path / "b" / "metrics.csv").read_text().splitlines(True)[:21]))
+    for other, spans in (("b", [(100, 200), (300, 400)]), ("c", [(100, 200)])):
+        text = _compare(str(tmp_path / "a"), str(tmp_path / other), "--upto", "1000", "--last", "2", "--blocks").stdout
+        assert f"up to episode {spans[-1][1]}" in text
+        rows = [line for line in text.splitlines() if line.startswith("| 1") or line.startswith("| 3")]
+        assert len(rows) == 3 * len(spans)
+        for i, (first, last) in enumerate(spans):
+            for m in rates["a"]:
+                d, h = _welch_reference(rates["a"][m][:, 2 * i:2 * i + 2].mean(1), rates["b"][m][:, 2 * i:2 * i + 2].mean(1))
+                assert next(line for line in rows if line.startswith(f"| {first}..{last} | {m} |")).endswith(
+                    f"| {d:+.3f} ± {h:.3f} |")
 
     def write(name, results, episodes=3000):  # eval.json as eval.py writes it (the parts read)
         path = tmp_path / f"{name}.json"
