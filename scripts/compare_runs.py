@@ -1,6 +1,6 @@
 """Two training runs side by side on their in-training evaluations, up to a common episode:
 
-    python scripts/compare_runs.py results/runs/v1/td3 results/runs/v1/td3_bf16 --upto 3000 --last 10
+    python scripts/compare_runs.py results/runs/v1/td3 results/runs/v1/td3_bf16_3k --upto 3000 --last 10
 
 For each run: the goal, collision and timeout rates of the last `--last` evaluations at or before
 episode `--upto` (30 maps each, every seed), mean across seeds ± the 95% interval of the per-seed
