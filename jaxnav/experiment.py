@@ -148,7 +148,9 @@ class Run:
         config.validate()
         self.config = config
         self.sharding = training.seed_sharding(config.rows, devices)
-        self.hp = config.hparams()
+        # The first row's settings, not the bare defaults: a setting whose default is None
+        # (target_entropy) is a pytree leaf only once given, and the rows must match this tree.
+        self.hp = config.hparams(config.settings()[0])
         # Every run, sweep or not, passes its settings as traced rows: one code path.
         self.row_hp = self.shard(config.row_hparams())
         env, params = jaxnav.make(config.env)

@@ -138,7 +138,9 @@ def add_episode(
       rewards: ``(T_max,)``.
       terminated: ``(T_max,)`` bool or 0/1; true only where the bootstrap is cut (goal,
         collision). A 300-step timeout is ``False``.
-      length: scalar int in ``[1, T_max]``, the number of transitions.
+      length: scalar int in ``[1, T_max]``, the number of transitions. A concrete value
+        outside raises; a traced one cannot, and is clipped into ``[0, T_max]`` (the trainer's
+        lengths are in range by construction).
 
     Returns:
       New state with the ``length`` transitions appended (oldest evicted past ``capacity``).
@@ -147,6 +149,12 @@ def add_episode(
     if obs.shape[0] != t_max + 1:
         raise ValueError(f"obs must have T_max+1={t_max + 1} rows, got {obs.shape}")
     c, s = state.capacity, state.num_slots
+    try:
+        given = int(length)
+    except jax.errors.ConcretizationTypeError:  # traced: checked where it was made
+        given = None
+    if given is not None and not 1 <= given <= t_max:
+        raise ValueError(f"length must be in [1, {t_max}] (T_max, the rows of actions), got {given}")
     length = jnp.clip(jnp.asarray(length, jnp.int32), 0, t_max)
 
     # Slots: o_0 .. o_L. Only the newest S slots of a (very long) episode can survive; masking

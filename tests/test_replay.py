@@ -175,3 +175,8 @@ def test_bad_settings():
         replay.init(10, 23, 2, extra_slots=0)
     with pytest.raises(ValueError, match="history"):
         replay.num_valid(replay.init(10, 23, 2), 0)
+    state, ep = replay.init(37, OBS_DIM, ACT_DIM), _episode(np.random.default_rng(0), 5)
+    for length in (0, T_MAX + 1, -1):  # concrete lengths are checked, not clipped
+        with pytest.raises(ValueError, match=rf"length must be in \[1, {T_MAX}\].*got {length}"):
+            replay.add_episode(state, *ep[:4], length)
+    replay.add_episode(state, *ep[:4], np.int32(5))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxnav import agents, evaluation
-from jaxnav.experiment import RunConfig, run
+from jaxnav.experiment import Run, RunConfig, run
 from test_training import TINY
 
 BASE = dict(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2)
@@ -109,6 +109,11 @@ def test_bad_sweeps_fail_clearly_naming_the_setting():
     with pytest.raises(ValueError, match="also set as a hyperparameter"):
         RunConfig(**BASE, hp={"actor_lr": 3e-4}, sweep={"actor_lr": [1e-4]}).validate()
     RunConfig(**{**BASE, "algorithm": "sac"}, sweep={"alpha_lr": [1e-4, 3e-4], "target_entropy": [-2.0, -1.0]}).validate()
+    # A setting whose default is None (target_entropy) becomes a leaf once swept; the run must
+    # still build (it once failed here with "differs in a static field").
+    sac = Run(RunConfig(**{**BASE, "algorithm": "sac"}, sweep={"target_entropy": [-2.0, -1.0]}))
+    sac.initial_state()
+    np.testing.assert_array_equal(np.asarray(sac.row_hp.target_entropy), [-2.0, -2.0, -1.0, -1.0])
 
     import train
 
