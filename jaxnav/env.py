@@ -449,10 +449,13 @@ class NavEnv:
 
         def positive(name):
             value = getattr(p, name)
-            need(value > 0, f"{name} must be > 0, got {value}")
+            need(0 < value < math.inf, f"{name} must be > 0 and finite, got {value}")
 
         for name in ["map_size", "dt", "max_speed", "max_yaw_rate", "uav_radius", "goal_radius", "max_range"]:
             positive(name)
+        for name in ["terminal_reward", "alpha", "beta", "lam"]:  # any sign is a reward; NaN is not
+            need(math.isfinite(getattr(p, name)), f"{name} must be finite, got {getattr(p, name)}")
+        need(0 <= p.proximity_threshold < math.inf, f"proximity_threshold must be >= 0 and finite, got {p.proximity_threshold}")
         need(isinstance(p.max_steps_in_episode, int) and p.max_steps_in_episode >= 1, f"max_steps_in_episode must be an integer >= 1, got {p.max_steps_in_episode}")
         for name in ["num_static", "num_dynamic"]:
             value = getattr(p, name)
@@ -462,21 +465,30 @@ class NavEnv:
         need(0.0 < p.density < 1.0, f"density must be in (0, 1), got {p.density}")
         need(p.area_std >= 0, f"area_std must be >= 0, got {p.area_std}")
         need(0 < p.area_min <= 1.0 <= p.area_max, f"need 0 < area_min <= 1 <= area_max, got {p.area_min}, {p.area_max}")
-        need(p.clearance >= 0, f"clearance must be >= 0, got {p.clearance}")
+        # Below the UAV's radius an episode could begin in collision, with an obstacle or a wall.
+        need(p.uav_radius <= p.clearance < math.inf,
+             f"clearance must be >= uav_radius ({p.uav_radius}) and finite, got {p.clearance}")
         need(
             isinstance(p.min_vertices, int) and isinstance(p.max_vertices, int)
             and 3 <= p.min_vertices <= p.max_vertices <= self.max_vertices,
             f"need 3 <= min_vertices <= max_vertices <= {self.max_vertices} (NavEnv.max_vertices), "
             f"got {p.min_vertices}, {p.max_vertices}",
         )
-        need(0.0 <= p.irregularity < 1.0, f"irregularity must be in [0, 1), got {p.irregularity}")
+        # An obstacle is simple only if every angular gap between its vertices is below π; the
+        # largest gap is at most (1 + irr) / ((1 + irr) + (n - 1)(1 - irr)) of the turn.
+        irregularity_max = 1.0 - 2.0 / p.min_vertices  # min_vertices is checked above
+        need(0.0 <= p.irregularity <= irregularity_max,
+             f"irregularity must be in [0, 1 - 2/min_vertices] = [0, {irregularity_max:.3f}] (a larger one can leave "
+             f"a gap over π between vertices, a self-intersecting obstacle), got {p.irregularity}")
         need(p.spikiness >= 0.0, f"spikiness must be >= 0, got {p.spikiness}")
         need(0.0 < p.radius_min <= 1.0 <= p.radius_max, f"need 0 < radius_min <= 1 <= radius_max, got {p.radius_min}, {p.radius_max}")
         need(p.area_scale > 0.0, f"area_scale must be > 0, got {p.area_scale}")
         need(p.dynamic_speed >= 0 and p.dynamic_noise >= 0, "dynamic_speed and dynamic_noise must be >= 0")
         need(0.0 < p.fov_half_angle <= math.pi, f"fov_half_angle must be in (0, π], got {p.fov_half_angle}")
         need(p.sensor_noise >= 0.0, f"sensor_noise must be >= 0 (0 turns it off), got {p.sensor_noise}")
-        need(0 <= p.spawn_margin < p.map_size / 2, f"spawn_margin must be in [0, map_size/2), got {p.spawn_margin}")
+        need(p.uav_radius <= p.spawn_margin < p.map_size / 2,
+             f"spawn_margin must be in [uav_radius, map_size/2) = [{p.uav_radius}, {p.map_size / 2}) "
+             f"(nearer a wall, the UAV would start in collision), got {p.spawn_margin}")
         half_diag = (p.map_size - 2 * p.spawn_margin) / math.sqrt(2)
         need(
             0 <= p.min_start_goal_dist <= half_diag,

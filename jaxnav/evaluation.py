@@ -95,11 +95,6 @@ def seed_metrics(per_episode: dict, dt: float) -> dict:
         }
 
 
-# Two-sided 97.5% Student-t quantiles for n - 1 degrees of freedom (n seeds), for 95% intervals.
-_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
-         10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042}
-
-
 def across_seeds(values: np.ndarray) -> dict:
     """Mean, std (ddof 1), 95% t-interval half-width, 10th/90th percentiles over seeds (NaNs
     dropped)."""
@@ -109,8 +104,9 @@ def across_seeds(values: np.ndarray) -> dict:
     if n == 0:
         return {"mean": math.nan, "std": math.nan, "ci95": math.nan, "p10": math.nan, "p90": math.nan, "n": 0}
     std = float(v.std(ddof=1)) if n > 1 else 0.0
-    dof = n - 1
-    t = _T975[max(k for k in _T975 if k <= dof)] if dof >= 1 else math.nan
+    from scipy import stats  # noqa: PLC0415  (comes with jax; imported here to keep `import jaxnav` light)
+
+    t = float(stats.t.ppf(0.975, n - 1)) if n > 1 else math.nan  # Student t at n - 1 degrees of freedom
     return {"mean": float(v.mean()), "std": std, "ci95": t * std / math.sqrt(n) if n > 1 else math.nan,
             "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)), "n": n}
 

@@ -268,6 +268,12 @@ def test_stacked_scenario_params_equal_each_scenario_alone():
     ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"), ({"max_steps_in_episode": 0}, "max_steps_in_episode"),
     ({"sensor_noise": -0.1}, "sensor_noise"), ({"max_vertices": 17}, "max_vertices"), ({"max_range": 0.0}, "max_range"),
     ({"radius_min": 0.0}, "radius_min"), ({"radius_max": 0.5}, "radius_max"), ({"area_scale": -1.0}, "area_scale"),
+    ({"max_range": float("inf")}, "max_range must be > 0 and finite"), ({"map_size": float("nan")}, "map_size"),
+    ({"terminal_reward": float("nan")}, "terminal_reward must be finite"), ({"lam": float("inf")}, "lam"),
+    ({"proximity_threshold": -1.0}, "proximity_threshold"), ({"clearance": 0.1}, r"clearance must be >= uav_radius \(0.2\)"),
+    ({"spawn_margin": 0.1}, r"spawn_margin must be in \[uav_radius"),
+    ({"irregularity": 0.76}, r"irregularity must be in \[0, 1 - 2/min_vertices\] = \[0, 0.750\]"),  # v1: 8 vertices
+    ({"min_vertices": 4}, r"= \[0, 0.500\].*got 0.6"),  # the default irregularity needs 5 vertices
 ])
 def test_invalid_settings_raise_a_clear_error(overrides, needle):
     with pytest.raises(ValueError, match=needle):

@@ -119,7 +119,13 @@ def test_streamed_slots_replay_the_batched_rollouts_episode_for_episode(algo):
 def test_across_seeds_interval():
     s = evaluation.across_seeds(np.array([0.8, 0.9, 1.0, np.nan]))
     assert s["n"] == 3 and abs(s["mean"] - 0.9) < 1e-12
-    np.testing.assert_allclose(s["ci95"], 4.303 * 0.1 / math.sqrt(3), rtol=1e-9)
+    np.testing.assert_allclose(s["ci95"], 4.303 * 0.1 / math.sqrt(3), rtol=1e-4)
+    # Textbook 97.5% t quantiles at 9 (ten seeds), 12 and 40 degrees of freedom, between and past
+    # the rows such tables usually stop at.
+    for n, t in ((10, 2.262), (13, 2.179), (41, 2.021)):
+        v = np.arange(n, dtype=float)
+        np.testing.assert_allclose(evaluation.across_seeds(v)["ci95"], t * v.std(ddof=1) / math.sqrt(n), rtol=3e-4)
+    assert math.isnan(evaluation.across_seeds(np.array([0.5]))["ci95"])
 
 
 def test_eval_cli_end_to_end_and_bad_input(tmp_path):
