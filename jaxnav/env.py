@@ -242,10 +242,15 @@ class NavEnv:
 
     # ----------------------------------------------------------------- dynamics
     def step_env(self, key, state: EnvState, action, params: EnvParams):
-        """Step without reset; same signature as gymnax's `step_env`."""
+        """Step without reset; same signature as gymnax's `step_env`.
+
+        An action outside [-1, 1] is clipped (the action space's bounds). A NaN one is refused when
+        the action is concrete; inside jit or vmap it cannot be, and makes the state NaN."""
         action = jnp.asarray(action)
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,) (v, ω in [-1, 1]), got {action.shape}")
+        if not isinstance(action, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(action))):
+            raise ValueError(f"action must be finite (v, ω in [-1, 1]), got {action}")
         a = jnp.clip(action.astype(jnp.float32), -1.0, 1.0)
         v = 0.5 * (a[0] + 1.0) * params.max_speed
         w = a[1] * params.max_yaw_rate

@@ -298,6 +298,8 @@ def test_unknown_scenario_field_and_bad_action_shape():
     obs, st = env.reset(jax.random.PRNGKey(0), params)
     with pytest.raises(ValueError, match=r"action must have shape \(2,\)"):
         env.step(jax.random.PRNGKey(0), st, jnp.zeros(3), params)
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(jax.random.PRNGKey(0), st, jnp.array([jnp.nan, 0.0]), params)
 
 
 def test_spaces_describe_the_data():
