@@ -106,8 +106,8 @@ def across_seeds(values: np.ndarray) -> dict:
     std = float(v.std(ddof=1)) if n > 1 else 0.0
     from scipy import stats  # noqa: PLC0415  (comes with jax; imported here to keep `import jaxnav` light)
 
-    t = float(stats.t.ppf(0.975, n - 1)) if n > 1 else math.nan  # Student t at n - 1 degrees of freedom
-    return {"mean": float(v.mean()), "std": std, "ci95": t * std / math.sqrt(n) if n > 1 else math.nan,
+    ci95 = float(stats.t.ppf(0.975, n - 1)) * std / math.sqrt(n) if n > 1 else math.nan  # Student t, n - 1 dof
+    return {"mean": float(v.mean()), "std": std, "ci95": ci95,
             "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)), "n": n}
 
 

@@ -149,12 +149,8 @@ def add_episode(
     if obs.shape[0] != t_max + 1:
         raise ValueError(f"obs must have T_max+1={t_max + 1} rows, got {obs.shape}")
     c, s = state.capacity, state.num_slots
-    try:
-        given = int(length)
-    except jax.errors.ConcretizationTypeError:  # traced: checked where it was made
-        given = None
-    if given is not None and not 1 <= given <= t_max:
-        raise ValueError(f"length must be in [1, {t_max}] (T_max, the rows of actions), got {given}")
+    if not isinstance(length, jax.core.Tracer) and not 1 <= int(length) <= t_max:  # traced: checked where made
+        raise ValueError(f"length must be in [1, {t_max}] (T_max, the rows of actions), got {int(length)}")
     length = jnp.clip(jnp.asarray(length, jnp.int32), 0, t_max)
 
     # Slots: o_0 .. o_L. Only the newest S slots of a (very long) episode can survive; masking

@@ -5,8 +5,8 @@
 For each run: the goal, collision and timeout rates of the last `--last` evaluations at or before
 episode `--upto` (30 maps each, every seed), mean across seeds ± the 95% interval of the per-seed
 means; then B − A with a Welch 95% interval. With `--blocks`, the same for every block of `--last`
-consecutive evaluations up to `--upto`, in one table (the learning curves side by side). An evaluation's maps depend only on its episode
-number, so both runs meet the same maps. Used to show that a setting that should not change
+consecutive evaluations up to `--upto`, in one table (the learning curves side by side). An
+evaluation's maps depend only on its episode number, so both runs meet the same maps. Used to show that a setting that should not change
 learning (e.g. `--precision bfloat16`) does not, by a criterion fixed before the run.
 
 Two Monte Carlo evaluations (eval.py's eval.json, `FILE:ALGO` where the file holds several
@@ -35,9 +35,8 @@ from jaxnav.scenarios import full_name  # noqa: E402
 from report_tables import END_METRICS, last_evaluations, run_rows  # noqa: E402
 
 
-def per_seed(run: str, upto: int, last: int) -> tuple[dict, tuple[int, int]]:
-    """-> {metric: (seeds,) means over the evaluations}, (first, last episode used)."""
-    _, rows = run_rows(run)
+def per_seed(run: str, rows: list[dict], upto: int, last: int) -> tuple[dict, tuple[int, int]]:
+    """A run's metrics rows -> {metric: (seeds,) means over the evaluations}, (first, last episode used)."""
     episodes, means = last_evaluations([r for r in rows if int(r["episode"]) <= upto], last)
     if len(episodes) < last:
         raise SystemExit(f"{run}: only {len(episodes)} evaluations at or before episode {upto}, need --last {last}")
@@ -115,10 +114,10 @@ def main() -> None:
         return compare_monte_carlo(args.run_a, args.run_b)
     if args.upto is None:
         parser.error("--upto is required for run folders")
+    rows_a, rows_b = run_rows(args.run_a)[1], run_rows(args.run_b)[1]
     if args.blocks:
         # Blocks both runs have evaluated: one still training is compared as far as it got.
-        evaluated = sorted(set.intersection(*({int(r["episode"]) for r in run_rows(run)[1]}
-                                              for run in (args.run_a, args.run_b))))
+        evaluated = sorted({int(r["episode"]) for r in rows_a} & {int(r["episode"]) for r in rows_b})
         ends = [e for e in evaluated[args.last - 1::args.last] if e <= args.upto]
         if not ends:
             raise SystemExit(f"the runs have no {args.last} evaluations in common at or before episode {args.upto}")
@@ -126,8 +125,8 @@ def main() -> None:
         ends = [args.upto]
     compared = []
     for end in ends:
-        a, span = per_seed(args.run_a, end, args.last)
-        b, span_b = per_seed(args.run_b, end, args.last)
+        a, span = per_seed(args.run_a, rows_a, end, args.last)
+        b, span_b = per_seed(args.run_b, rows_b, end, args.last)
         if span != span_b:
             raise SystemExit(f"the runs' evaluations differ: episodes {span} against {span_b}")
         compared.append((span, a, b))
@@ -156,6 +155,7 @@ def main() -> None:
     for span, a, b in compared:
         for m in END_METRICS:
             print(f"| {span[0]}..{span[1]} | {m} | {cells(a, b, m)}")
+
 
 if __name__ == "__main__":
     main()
