@@ -6,7 +6,8 @@
 # RUNS_DIR (default results/runs/v1) receives the runs with their checkpoints; only config.json,
 # metrics.csv, train_log.csv and stdout.log are copied to results/runs/v1/<algo>/, the policies to
 # results/policies/v1/<algo>/. Resumable: rerunning continues an interrupted run. Settings fixed
-# before any v1 result was seen (session 6); the session-6/7 runs were trained with these commands.
+# before any v1 result was seen (world v1 in 15c7e7d, 2026-12-13); the committed runs of
+# 2026-12-14 were trained with these commands.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${1:-results/runs/v1}
@@ -28,7 +29,7 @@ for algo in tao_td3 td3 sac; do
 done
 
 python eval.py --episodes 3000 --env all-v1 --algos tao_td3 td3 --policies results/policies/v1 --out results/eval/v1
-# SAC finished two sessions later and was evaluated on its own, on the same episodes (--seed 0).
+# SAC finished later (2026-12-14, 2dced41) and was evaluated on its own, on the same episodes (--seed 0).
 python eval.py --episodes 3000 --env all-v1 --algos sac --policies results/policies/v1 --out results/eval/v1_sac
 python scripts/census.py --policies results/policies/v1 --algos tao_td3 td3 sac --env static3-v1 training-v1 \
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v1.json
@@ -37,7 +38,7 @@ python scripts/report_tables.py --eval results/eval/v1/eval.json results/eval/v1
 
 # Standard baselines on v1 (issue 11, part 4): TD3 and SAC with separate actor and critic networks
 # (--backbone separate), the same protocol; each evaluated on its own, on the same episodes (--seed 0).
-# Trained by /work/persist/chain6.sh in sessions 9-10, from a frozen checkout of 647ec52.
+# The committed runs were trained on 2026-12-14 from a frozen checkout of 647ec52's code (commit 5825ee1).
 for algo in td3 sac; do
   name="${algo}_separate"
   out="$RUNS/$name"
