@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The committed example sweep (README "Sweeps"): TD3 on training-v1, actor and critic learning rates
+# The committed example sweep (docs/training.md, "Sweeps"): TD3 on training-v1, actor and critic learning rates
 # 1e-4 and 3e-4 (2 x 2 grid) x 2 seeds, 300 episodes, trained as one program, then each
 # configuration evaluated on the same 500 training-v1 episodes:
 #   bash scripts/sweep_example.sh [RUNS_DIR]
