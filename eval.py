@@ -18,7 +18,8 @@ import time
 import jax
 
 import jaxnav
-from jaxnav import agents, distributed, evaluation, levels, scenarios, training
+from jaxnav.env import levels, scenarios
+from jaxnav.rl import agents, distributed, evaluation, training
 
 training.use_every_core()  # before any jax computation
 

@@ -14,8 +14,8 @@ import time
 
 import jax
 
-from jaxnav import agents, distributed, training
-from jaxnav.experiment import RunConfig, run
+from jaxnav.rl import agents, distributed, training
+from jaxnav.rl.experiment import RunConfig, run
 
 training.use_every_core()  # before any jax computation
 

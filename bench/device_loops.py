@@ -27,8 +27,8 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
-from jaxnav import training  # noqa: E402
-from jaxnav.experiment import Run, RunConfig  # noqa: E402
+from jaxnav.rl import training  # noqa: E402
+from jaxnav.rl.experiment import Run, RunConfig  # noqa: E402
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import worlds  # noqa: E402
+from jaxnav.env import worlds  # noqa: E402
 from jaxnav._jaxutil import threefry  # noqa: E402  (the environment's draws)
 from env_throughput import local_rollout  # noqa: E402
 from timing import median_time  # noqa: E402

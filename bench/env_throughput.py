@@ -11,10 +11,10 @@ Every rollout keeps what a consumer reads from a step, the observation, the rewa
 (it sums them into its output), so XLA cannot delete the sensor or the reward as dead code. For
 each batch size it times three ways of stepping:
 * `vmap(step)`: `jax.vmap(env.step)`, the call every consumer makes (auto-reset resets only the
-  environments that finished, `jaxnav.autoreset`);
+  environments that finished, `jaxnav.env.autoreset`);
 * `select`: the same step with auto-reset written the naive way (gymnax's), which under vmap
   samples a new map for every environment on every step: what `vmap(step)` would cost without
-  `jaxnav.autoreset`;
+  `jaxnav.env.autoreset`;
 * `step_env`: the step without any reset, the ceiling.
 It also times map sampling alone (resets per second). Figures are medians of `--repeats` runs
 after compilation; one compiled program serves all five scenarios (params are arguments).
@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 from jax.sharding import Mesh, PartitionSpec  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import autoreset  # noqa: E402
+from jaxnav.env import autoreset  # noqa: E402
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
@@ -112,7 +112,7 @@ def broadcast_cast_rays(origin, angles, segments, mask, max_range):
 
 def cast_seconds(env, n: int, repeats: int) -> dict:
     """Ray casting alone on `training` maps, 180 beams, three ways -> seconds per batch of n."""
-    from jaxnav import geometry
+    from jaxnav.env import geometry
 
     params = jaxnav.make("training")[1]
     _, states = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), n), params)

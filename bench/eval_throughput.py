@@ -23,7 +23,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, evaluation, training  # noqa: E402
+from jaxnav.rl import agents, evaluation, training  # noqa: E402
 from timing import median_time  # noqa: E402
 
 training.use_every_core()  # as eval.py
@@ -37,7 +37,7 @@ def load(algo: str, policies: str):
     hp = agents.HParams(algorithm=algo)
     keys = jax.random.split(jax.random.PRNGKey(0), 10)
     untrained = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(keys)
-    return hp, untrained, "untrained", {"world": jaxnav.worlds.LATEST}
+    return hp, untrained, "untrained", {"world": jaxnav.env.worlds.LATEST}
 
 
 def main() -> None:

@@ -6,7 +6,7 @@ Latency does not depend on the weights' values, so freshly initialised policies 
 sizes are timed, in float32 and in bfloat16 (`HParams.precision`) back to back. Each figure is an
 action with the window's update that comes with it, what a UAV (and every episode loop here) pays:
 "step" pushes the new observation's row into the window of rows and acts on it
-(`agents.window_policy`, how the loops act since session 11); "window" pushes the observation into
+(`agents.window_policy`, how the loops act since commit e21ea36, 2026-12-14); "window" pushes the observation into
 the window of observations and runs `agents.act` on it (how they acted before; for feed-forward
 agents the two are the same program). The last lines are the step / window speed-up and the
 bfloat16 / float32 speed-up. The paper reports ≈0.3 ms for TD3 and SAC and ≈100x that for TAO-TD3 (A100).
@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxnav import agents, evaluation, networks  # noqa: E402
+from jaxnav.rl import agents, evaluation, networks  # noqa: E402
 
 
 def main() -> None:

@@ -25,8 +25,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from jaxnav import agents  # noqa: E402
-from jaxnav.agents import common  # noqa: E402
+from jaxnav.rl import agents  # noqa: E402
+from jaxnav.rl.agents import common  # noqa: E402
 from timing import per_call_time  # noqa: E402
 
 

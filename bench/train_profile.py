@@ -15,7 +15,7 @@ critic step (target and regression), the TD3 target alone, one actor step, the c
 forward and forward+backward on a batch of windows. Rollout parts, per environment step: the
 actor's action as training takes it (`agents.window_policy`: a new observation's row, then the
 action on the window of rows), the same action from `agents.act` on the window of observations
-(how training acted before session 11), the environment's step, and actor and environment together.
+(how training acted before commit e21ea36, 2026-12-14), the environment's step, and actor and environment together.
 """
 from __future__ import annotations
 
@@ -30,8 +30,8 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, networks, replay, tao, training  # noqa: E402
-from jaxnav.agents import common, sac, td3  # noqa: E402
+from jaxnav.rl import agents, networks, replay, tao, training  # noqa: E402
+from jaxnav.rl.agents import common, sac, td3  # noqa: E402
 from timing import median_time, per_call_time  # noqa: E402
 
 

@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
-from jaxnav import agents, networks, replay, training  # noqa: E402
+from jaxnav.rl import agents, networks, replay, training  # noqa: E402
 
 # As train.py: one host device per core, seeds sharded over them. Compare with one device by
 # running with XLA_FLAGS=--xla_force_host_platform_device_count=1.

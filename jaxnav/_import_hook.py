@@ -1,6 +1,8 @@
-"""Run a function right after a module is first imported, without importing it now."""
+"""Import-time hooks: run a function right after a module is first imported, without importing
+it now (`after_import`), and give modules a second name (`alias`)."""
 from __future__ import annotations
 
+import importlib
 import importlib.abc
 import importlib.util
 import sys
@@ -44,3 +46,36 @@ def after_import(name: str, then: Callable[[], None]) -> None:
         then()
     elif not any(isinstance(f, _Finder) and f.name == name for f in sys.meta_path):
         sys.meta_path.insert(0, _Finder(name, then))
+
+
+class _AliasLoader(importlib.abc.Loader):
+    """Loads a name as the module imported under another name: one module object, two names."""
+
+    def __init__(self, target: str):
+        self.target = target
+
+    def create_module(self, spec):
+        module = importlib.import_module(self.target)
+        self._own_spec = module.__spec__
+        return module
+
+    def exec_module(self, module) -> None:
+        module.__spec__ = self._own_spec  # the import system set the alias's spec on it
+
+
+class _AliasFinder(importlib.abc.MetaPathFinder):
+    def __init__(self, names: dict[str, str]):
+        self.names = dict(names)
+
+    def find_spec(self, fullname, path=None, target=None):
+        for old, new in self.names.items():
+            if fullname == old or fullname.startswith(old + "."):  # an aliased package's submodules too
+                return importlib.util.spec_from_loader(fullname, _AliasLoader(new + fullname[len(old):]))
+        return None
+
+
+def alias(names: dict[str, str]) -> None:
+    """Make `import old` (and `import old.sub`) give the module `new` itself, for each `old: new`.
+    Nothing is imported now; `sys.modules[old] is sys.modules[new]` once either is used."""
+    if not any(isinstance(f, _AliasFinder) and f.names == names for f in sys.meta_path):
+        sys.meta_path.insert(0, _AliasFinder(names))

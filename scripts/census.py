@@ -5,7 +5,7 @@
 
 For one training seed (--policy-seed) of each algorithm's policy folder, plays the evaluation
 episodes of eval.py (the same maps, starts, goals and noise: keys from --seed alone) with
-`jaxnav.census.record_episodes` and classes every end with `jaxnav.census.classify`:
+`jaxnav.rl.census.record_episodes` and classes every end with `jaxnav.rl.census.classify`:
 
 * each collision by the visibility of the obstacle hit over the last H = 20 observations before it:
   continuous, wraparound (seen, lost, seen again: the paper's Fig. 1), late, lost, never; and wall
@@ -32,7 +32,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, census, evaluation, training  # noqa: E402
+from jaxnav.rl import agents, census, evaluation, training  # noqa: E402
 
 COLUMNS = ("goal",) + census.COLLISION_CLASSES + census.TIMEOUT_CLASSES
 

@@ -12,7 +12,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from jaxnav.experiment import Run, RunConfig, export_policy, load_checkpoint  # noqa: E402
+from jaxnav.rl.experiment import Run, RunConfig, export_policy, load_checkpoint  # noqa: E402
 
 
 def main() -> None:

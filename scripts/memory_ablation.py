@@ -22,7 +22,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import evaluation, training  # noqa: E402
+from jaxnav.rl import evaluation, training  # noqa: E402
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 

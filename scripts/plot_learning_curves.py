@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from jaxnav.render import ALGO_COLORS as COLORS  # noqa: E402
+from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 

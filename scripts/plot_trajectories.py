@@ -23,8 +23,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav import agents, evaluation, scenarios, tao  # noqa: E402
-from jaxnav.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
+from jaxnav.env import scenarios  # noqa: E402
+from jaxnav.rl import agents, evaluation, tao  # noqa: E402
+from jaxnav.env.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
 from eval import find_policies  # noqa: E402
 
 

@@ -11,8 +11,8 @@ import jax
 import matplotlib.pyplot as plt
 
 import jaxnav
-import jaxnav.render
-from jaxnav.render import draw_state
+import jaxnav.env.render
+from jaxnav.env.render import draw_state
 
 
 def main() -> None:
@@ -31,7 +31,7 @@ def main() -> None:
             _, state = jax.jit(env.reset)(jax.random.PRNGKey(args.seed + i), params)
             z_s, z_d, rho = jaxnav.SCENARIOS[name.rsplit("-", 1)[0]]
             title = f"{name}: {z_s}/{z_d} obstacles, ρ={rho}"
-            jaxnav.render.save_state(os.path.join(args.out, f"{name}.png"), env, state, params, title=title)
+            jaxnav.env.render.save_state(os.path.join(args.out, f"{name}.png"), env, state, params, title=title)
             draw_state(axes[i], env, state, params, title=title)
         fig.tight_layout()
         fig.savefig(os.path.join(args.out, f"all-{version}.png"), dpi=90)

@@ -30,9 +30,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from jaxnav.agents import ALGORITHMS  # noqa: E402
-from jaxnav.evaluation import METRICS, across_seeds  # noqa: E402
-from jaxnav.scenarios import full_name, split_name  # noqa: E402
+from jaxnav.rl.agents import ALGORITHMS  # noqa: E402
+from jaxnav.rl.evaluation import METRICS, across_seeds  # noqa: E402
+from jaxnav.env.scenarios import full_name, split_name  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
 PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}

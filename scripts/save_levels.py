@@ -17,7 +17,8 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jaxnav  # noqa: E402
-from jaxnav import evaluation, levels, scenarios  # noqa: E402
+from jaxnav.env import levels, scenarios  # noqa: E402
+from jaxnav.rl import evaluation  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

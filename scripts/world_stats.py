@@ -1,4 +1,4 @@
-"""The geometry of each world's maps, measured on generated maps with `jaxnav.mapstats`:
+"""The geometry of each world's maps, measured on generated maps with `jaxnav.env.mapstats`:
 
     python scripts/world_stats.py --out results/worlds.md     # every scenario of every version
     python scripts/world_stats.py --calibrate                 # v1's area scales (covered = ρ)
@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 import jaxnav
-from jaxnav import mapstats, scenarios, worlds
+from jaxnav.env import mapstats, scenarios, worlds
 
 TARGETS = {"median solidity <=": 0.70, "median deepest pocket >=": 0.8, "share of pockets > 0.5 m >=": 0.60}
 COVER_TOLERANCE = 0.02

@@ -11,7 +11,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 from test_training import TINY  # noqa: E402
 
-from jaxnav.experiment import Run, RunConfig, run  # noqa: E402
+from jaxnav.rl.experiment import Run, RunConfig, run  # noqa: E402
 
 assert jax.local_device_count() == 2, jax.devices()
 config = RunConfig(algorithm="tao_td3", seeds=2, episodes=3, eval_every=3, eval_episodes=2, hp=TINY)
@@ -27,7 +27,7 @@ assert len(leaf.sharding.device_set) == 2, leaf.sharding
 
 # Evaluation shards the seeds the same way and gives the one-device metrics.
 import jaxnav  # noqa: E402
-from jaxnav import evaluation  # noqa: E402
+from jaxnav.rl import evaluation  # noqa: E402
 
 hp = config.hparams()
 stacked = jax.vmap(lambda p: evaluation.policy_params(p, hp))(sharded.agent.params)

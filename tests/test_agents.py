@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import agents, replay, tao
-from jaxnav.agents import common
+from jaxnav.rl import agents, replay, tao
+from jaxnav.rl.agents import common
 
 # module-level jitted entry points: tests with equal HParams share compilations
 INIT = jax.jit(agents.init, static_argnums=1)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import agents, census, evaluation
-from jaxnav.census import Record
+from jaxnav.rl import agents, census, evaluation
+from jaxnav.rl.census import Record
 from test_env import ENV, empty_state
 
 M = ENV.max_obstacles

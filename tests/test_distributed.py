@@ -121,7 +121,7 @@ def test_setup_mistakes_end_with_a_clear_error_not_a_hang(tmp_path):
     # Bad flags, before anything starts.
     import train
 
-    from jaxnav import distributed
+    from jaxnav.rl import distributed
 
     for argv, message in ((["--coordinator", "h:1"], "needs all of"),
                           (["--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),

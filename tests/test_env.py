@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import geometry
-from jaxnav.env import EnvState, NavEnv
+from jaxnav.env import geometry
+from jaxnav.env.navenv import EnvState, NavEnv
 from reference import point_in_polygon_ref, point_segment_distance_ref, polygon_area_ref
 
 ENV = NavEnv()
@@ -343,7 +343,7 @@ def test_vmapped_step_equals_resetting_every_environment(maps):
     np.testing.assert_allclose(got[4]["obs"], jax.vmap(ENV.step_env, in_axes=(0, 0, 0, None))(
         jax.vmap(jax.random.split)(keys)[:, 0], states, actions, params)[0], atol=1e-5)
     # With one chunk as large as the batch the reset runs on the same rows' shapes: bit for bit.
-    from jaxnav import autoreset
+    from jaxnav.env import autoreset
 
     def one_chunk(key, state, action, params):
         k_step, k_reset = jax.random.split(key)
@@ -359,7 +359,7 @@ def test_vmapped_step_equals_resetting_every_environment(maps):
 
 
 def test_where_done_rejects_a_bad_chunk():
-    from jaxnav import autoreset
+    from jaxnav.env import autoreset
 
     env, params = jaxnav.make("training")
     obs, st = env.reset(jax.random.PRNGKey(0), params)
@@ -483,7 +483,7 @@ def test_the_unrolled_threefry_defers_to_jax_when_threefry_is_not_partitionable(
     assert not np.array_equal(np.asarray(theirs), np.asarray(draw(keys)))  # the setting matters
 
 
-# What README ("Wider vectors") tells users to pass for speed on AVX-512 CPUs.
+# What docs/environment.md ("Wider vectors") tells users to pass for speed on AVX-512 CPUs.
 WIDE_VECTORS = {"xla_cpu_prefer_vector_width": 512}
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import agents, evaluation, tao
-from jaxnav.training import run_episode
+from jaxnav.rl import agents, evaluation, tao
+from jaxnav.rl.training import run_episode
 from test_env import ENV, empty_state
 
 ahead = lambda window, key: jnp.array([1.0, 0.0])  # v = 0.5 m/s straight on

@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import geometry
+from jaxnav.env import geometry
 from reference import (cast_rays_ref, grazing_margin, point_in_polygon_ref, point_segment_distance_ref,
                        polygon_area_ref, segments_intersect_ref)
 

@@ -14,7 +14,7 @@ from gymnax.environments import environment, spaces  # noqa: E402
 from gymnax.wrappers import FlattenObservationWrapper, LogWrapper  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav.gymnax_env import GymnaxNavEnv  # noqa: E402
+from jaxnav.env.gymnax_env import GymnaxNavEnv  # noqa: E402
 
 B, T = 8, 80  # environments, steps
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import agents, evaluation, levels
-from jaxnav.env import NavEnv
+from jaxnav.env import levels
+from jaxnav.rl import agents, evaluation
+from jaxnav.env.navenv import NavEnv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

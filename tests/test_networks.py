@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import networks
+from jaxnav.rl import networks
 
 B, H, D = 5, 6, 23
 
@@ -141,7 +141,7 @@ def _primitives(jaxpr) -> set:
 
 def test_vmapped_agent_init_uses_no_lapack_qr():
     # jaxlib's batched LAPACK QR deadlocks a 2-core CPU when two run at once (see orthogonal_init).
-    from jaxnav import agents
+    from jaxnav.rl import agents
 
     hp = agents.HParams(algorithm="tao_td3")
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
@@ -235,7 +235,7 @@ def test_lstm_vjp_is_exact_in_float32():
 
 
 def test_bf16_agents_same_init_and_close_gradients():
-    from jaxnav.agents import common
+    from jaxnav.rl.agents import common
     for algo in ("tao_td3", "sac"):
         hp = common.HParams(algorithm=algo)
         hb = hp.replace(precision="bfloat16")
@@ -254,7 +254,7 @@ def test_bf16_agents_same_init_and_close_gradients():
 
 
 def test_unknown_precision_is_a_clear_error():
-    from jaxnav.agents import common
+    from jaxnav.rl.agents import common
     with pytest.raises(ValueError, match="precision='float16' is unknown; allowed: float32, bfloat16"):
         common.HParams(precision="float16")
     with pytest.raises(ValueError, match="precision"):

@@ -20,7 +20,7 @@ DRIVER = r"""
 import os, shutil, signal, sys
 sys.path.insert(0, os.getcwd())
 import orbax.checkpoint as ocp
-from jaxnav import experiment
+from jaxnav.rl import experiment
 import train
 calls, die_at, stage = [0], int(os.environ.get("DIE_AT", "0")), os.environ.get("DIE_STAGE", "")
 original = experiment.save_checkpoint

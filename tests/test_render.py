@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 import jaxnav
-from jaxnav import render
+from jaxnav.env import render
 from test_env import ENV, empty_state
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

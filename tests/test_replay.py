@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import replay
+from jaxnav.rl import replay
 
 OBS_DIM, ACT_DIM, T_MAX = 5, 2, 50
 

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from jaxnav.evaluation import METRICS, across_seeds
+from jaxnav.rl.evaluation import METRICS, across_seeds
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

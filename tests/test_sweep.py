@@ -7,8 +7,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxnav import agents, evaluation
-from jaxnav.experiment import Run, RunConfig, run
+from jaxnav.rl import agents, evaluation
+from jaxnav.rl.experiment import Run, RunConfig, run
 from test_training import TINY
 
 BASE = dict(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2)

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import tao
+from jaxnav.rl import tao
 
 
 @pytest.mark.parametrize("history", [1, 3, 20])

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import agents, training
-from jaxnav.experiment import Run, RunConfig, run
+from jaxnav.rl import agents, training
+from jaxnav.rl.experiment import Run, RunConfig, run
 
 TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4, batch_size=16,
             replay_capacity=2000)
@@ -58,7 +58,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     rows = open(tmp_path / "split" / "metrics.csv").read().splitlines()
     assert rows == open(tmp_path / "full" / "metrics.csv").read().splitlines()
     assert os.path.exists(tmp_path / "split" / "policy" / "params.msgpack")
-    from jaxnav import evaluation
+    from jaxnav.rl import evaluation
     hp, params, meta = evaluation.load_policies(str(tmp_path / "split" / "policy"))
     assert hp == config.hparams() and meta["episodes"] == 4
     jax.tree.map(np.testing.assert_array_equal, params["actor"], full.agent.params["actor"])
@@ -166,7 +166,7 @@ def test_seed_axis_sharded_over_two_devices_equals_one_device():
 
 
 def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path):
-    from jaxnav.experiment import load_checkpoint
+    from jaxnav.rl.experiment import load_checkpoint
 
     config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, chunk_episodes=2, eval_episodes=2, hp=TINY)
     runner = Run(config)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import mapstats, scenarios, worlds
+from jaxnav.env import mapstats, scenarios, worlds
 from reference import point_in_polygon_ref, point_segment_distance_ref
 
 # sha256 (first 16 hex digits) of 8 resets and 120 auto-reset steps of fixed actions per scenario,

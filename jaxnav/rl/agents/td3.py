@@ -14,8 +14,8 @@ from typing import Tuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav.agents import common
-from jaxnav.agents.common import AgentState, HParams
+from jaxnav.rl.agents import common
+from jaxnav.rl.agents.common import AgentState, HParams
 
 
 def td3_target(target_params: dict, batch: dict, key: jax.Array, hp: HParams) -> jax.Array:
@@ -38,7 +38,7 @@ def td3_target(target_params: dict, batch: dict, key: jax.Array, hp: HParams) ->
 def critic_step(
     state: AgentState, batch: dict, key: jax.Array, hp: HParams
 ) -> Tuple[AgentState, dict]:
-    """One critic gradient step on ``batch`` (see ``jaxnav.replay.gather`` for its keys)."""
+    """One critic gradient step on ``batch`` (see ``jaxnav.rl.replay.gather`` for its keys)."""
     y = td3_target(state.target_params, batch, key, hp)
     return common.critic_regression_step(state, batch, y, hp)
 

@@ -20,10 +20,11 @@ from jax.sharding import PartitionSpec
 import numpy as np
 from flax import serialization
 
-from jaxnav import agents, distributed, scenarios, tao
-from jaxnav.env import EnvParams, NavEnv
-from jaxnav.levels import Level, num_levels
-from jaxnav.training import Episode, on_each_device, run_episode, seed_sharding
+from jaxnav.env import scenarios
+from jaxnav.rl import agents, distributed, tao
+from jaxnav.env.navenv import EnvParams, NavEnv
+from jaxnav.env.levels import Level, num_levels
+from jaxnav.rl.training import Episode, on_each_device, run_episode, seed_sharding
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
 
@@ -237,7 +238,7 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
              slots: int = 500, devices=None, keep: int | None = None, levels: Level | None = None) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
 
-    With `levels` (a level set of E levels, `jaxnav.levels`), episode i starts from level i
+    With `levels` (a level set of E levels, `jaxnav.env.levels`), episode i starts from level i
     instead of the reset of key i, and key i drives its steps (dynamic obstacles, sensor noise).
     Without, the levels are `episode_levels(env, params, keys)`: one code path, so levels saved
     from `keys` (`scripts/save_levels.py`) give the numbers of `keys` alone, bit for bit.

@@ -8,7 +8,7 @@ of `done`, and truncation is the environment's `is_truncated(state, params)`. `G
 a subclass of gymnax's `Environment` around a `NavEnv`: it implements `step_env`, `reset_env`,
 `is_truncated` and the optional methods, and inherits gymnax's own `reset`, so gymnax's wrappers
 and trainers see exactly gymnax's contract. Its `step` is gymnax's, output for output, except
-that the auto-reset is `jaxnav.autoreset.where_done`: under `vmap` only the environments that
+that the auto-reset is `jaxnav.env.autoreset.where_done`: under `vmap` only the environments that
 finished sample a new map, where gymnax's base `step` resets every one and selects (tested equal):
 
     import gymnax, jaxnav                      # importing jaxnav registers JaxNav-<scenario>-v<N>
@@ -29,8 +29,8 @@ from typing import Any
 import jax
 from gymnax.environments import environment, spaces
 
-from jaxnav import autoreset, scenarios
-from jaxnav.env import EnvParams, EnvState, NavEnv
+from jaxnav.env import autoreset, scenarios
+from jaxnav.env.navenv import EnvParams, EnvState, NavEnv
 
 
 def gymnax_id(scenario: str) -> str:

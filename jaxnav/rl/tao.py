@@ -7,7 +7,7 @@ row and the oldest row is dropped, so after ``k`` pushes the window is
     [o_max(0, k-H+1), ..., o_k]      (rows before the episode start are copies of o_0).
 
 Both functions are pure and shape-static, so they jit, vmap (over seeds or parallel
-environments) and scan. The replay buffer (``jaxnav.replay``) rebuilds exactly these windows
+environments) and scan. The replay buffer (``jaxnav.rl.replay``) rebuilds exactly these windows
 from single stored observations.
 """
 
@@ -93,7 +93,7 @@ class WindowPolicy(NamedTuple):
     Rows must depend on their own observation only, so that a window of rows is the window of
     observations mapped row by row (and ``forget_past`` applies to either). With ``row`` the
     identity, ``act`` is a policy on the TAO itself; an agent's rows hold what its network
-    computes per observation before the recurrence (``jaxnav.agents.window_policy``)."""
+    computes per observation before the recurrence (``jaxnav.rl.agents.window_policy``)."""
 
     row: Callable
     act: Callable

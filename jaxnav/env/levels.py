@@ -14,8 +14,8 @@ field and a JSON `meta` entry with the format version, the world version, the sc
 env sizes (`meta_for`). `load` checks all of them and raises `ValueError` naming what is wrong.
 
     levels = jax.vmap(env.sample_level, in_axes=(0, None))(keys, params)
-    jaxnav.levels.save("static3-v1.npz", levels, jaxnav.levels.meta_for(env, "static3-v1", seed=0))
-    levels, meta = jaxnav.levels.load("static3-v1.npz", env=env, scenario="static3-v1")
+    jaxnav.env.levels.save("static3-v1.npz", levels, jaxnav.env.levels.meta_for(env, "static3-v1", seed=0))
+    levels, meta = jaxnav.env.levels.load("static3-v1.npz", env=env, scenario="static3-v1")
 """
 from __future__ import annotations
 
@@ -23,33 +23,17 @@ import json
 import os
 import zipfile
 import zlib
-from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
-if TYPE_CHECKING:
-    from jaxnav.env import NavEnv
+from jaxnav.env import scenarios
+from jaxnav.env.navenv import Level, NavEnv
+
+__all__ = ["FORMAT_VERSION", "Level", "check_meta", "field_specs", "load", "meta_for", "num_levels", "save"]
 
 FORMAT_VERSION = 1
-
-
-@struct.dataclass
-class Level:
-    """The start of one episode. M = max obstacles, V = max vertices (`NavEnv` sizes)."""
-
-    start: jax.Array  # (2,) UAV position at reset
-    goal: jax.Array  # (2,)
-    yaw: jax.Array  # () initial heading
-    centres: jax.Array  # (M, 2) obstacle centres
-    shapes: jax.Array  # (M, V, 2) vertices relative to the centre, ccw, padded with vertex 0
-    num_vertices: jax.Array  # (M,) int32
-    active: jax.Array  # (M,) bool
-    dynamic: jax.Array  # (M,) bool
-    velocity: jax.Array  # (M, 2) initial velocity of the dynamic obstacles
-    noise_key: jax.Array  # (2,) uint32: the key of the reset observation's sensor noise
 
 
 def field_specs(max_obstacles: int, max_vertices: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
@@ -66,8 +50,6 @@ ENV_SIZES = ("num_beams", "beam_groups", "max_obstacles", "max_vertices", "place
 
 def meta_for(env: NavEnv, scenario: str, **extra) -> dict:
     """The metadata `save` needs: world, versioned scenario name, env sizes; plus `extra` (JSON)."""
-    from jaxnav import scenarios
-
     name = scenarios.full_name(scenario, env.world)
     if scenarios.world_of(name) != env.world:
         raise ValueError(f"scenario {name!r} belongs to world {scenarios.world_of(name)}, but env is world {env.world}")
@@ -96,7 +78,7 @@ def save(path: str, levels: Level, meta: dict) -> None:
     anything else JSON can hold (seed, command); the format version is added here."""
     missing = [k for k in ("world", "scenario", "env") if k not in meta]
     if missing:
-        raise ValueError(f"meta lacks {missing}; build it with jaxnav.levels.meta_for(env, scenario, ...)")
+        raise ValueError(f"meta lacks {missing}; build it with jaxnav.env.levels.meta_for(env, scenario, ...)")
     arrays = {k: np.asarray(getattr(levels, k)) for k in Level.__dataclass_fields__ if k != "noise_key"}
     arrays["noise_key"] = _key_data(levels.noise_key)
     if arrays["start"].ndim == 1:
@@ -124,7 +106,7 @@ def load(path: str, env: NavEnv | None = None, scenario: str | None = None) -> t
         with data:
             arrays = {k: data[k] for k in data.files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError, zlib.error) as err:
-        raise ValueError(f"{path!r} is not a level file (a .npz written by jaxnav.levels.save): {err}") from None
+        raise ValueError(f"{path!r} is not a level file (a .npz written by jaxnav.env.levels.save): {err}") from None
     if "meta" not in arrays:
         raise ValueError(f"{path!r} is not a level file: it has no 'meta' entry")
     try:
@@ -161,8 +143,6 @@ def check_meta(meta: dict, env: NavEnv | None = None, scenario: str | None = Non
             if sizes.get(k) != getattr(env, k):
                 raise ValueError(f"{path!r} was saved for {k}={sizes.get(k)}, but the env has {k}={getattr(env, k)}")
     if scenario is not None:
-        from jaxnav import scenarios
-
         want = scenarios.full_name(scenario, meta["world"])
         if meta["scenario"] != want:
             raise ValueError(f"{path!r} holds levels of {meta['scenario']}, not {want}")

@@ -1,6 +1,6 @@
 """The five benchmark scenarios of the paper's Table I in each world version, and `make`.
 
-A scenario name carries its world version, `training-v0` or `training-v1` (`jaxnav.worlds`); a
+A scenario name carries its world version, `training-v0` or `training-v1` (`jaxnav.env.worlds`); a
 bare name (`training`) means the latest version. Within a version the five scenarios differ only
 in `EnvParams` values, so one compiled `step` serves all of them and a stack of their params
 vmaps (`stack_params`).
@@ -10,8 +10,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxnav import worlds
-from jaxnav.env import EnvParams, NavEnv
+from jaxnav.env import worlds
+from jaxnav.env.navenv import EnvParams, NavEnv
 
 # name: (static obstacles, dynamic obstacles, density ρ)   -- Table I
 SCENARIOS: dict[str, tuple[int, int, float]] = {

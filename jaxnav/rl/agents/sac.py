@@ -18,9 +18,9 @@ from typing import Tuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav import networks
-from jaxnav.agents import common
-from jaxnav.agents.common import AgentState, HParams
+from jaxnav.rl import networks
+from jaxnav.rl.agents import common
+from jaxnav.rl.agents.common import AgentState, HParams
 
 
 def _sample_policy(actor_params, critic_params, window, key, hp, critic_h=None):

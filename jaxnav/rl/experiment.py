@@ -34,7 +34,8 @@ import orbax.checkpoint as ocp
 from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxnav
-from jaxnav import agents, distributed, evaluation, scenarios, training
+from jaxnav.env import scenarios
+from jaxnav.rl import agents, distributed, evaluation, training
 
 
 @dataclasses.dataclass

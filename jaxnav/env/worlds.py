@@ -26,7 +26,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from jaxnav import geometry
+from jaxnav.env import geometry
 from jaxnav._jaxutil import threefry
 
 

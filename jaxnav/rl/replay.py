@@ -17,7 +17,7 @@ Storage layout
 
 The window of a transition with slot ``p`` and step ``k`` is the slots
 ``p + max(j - (H-1), -k)`` for ``j = 0..H-1`` (copies of ``o_0`` before the episode start,
-exactly as ``jaxnav.tao``'s live window). Its next window is the window of ``(p + 1, k + 1)``,
+exactly as ``jaxnav.rl.tao``'s live window). Its next window is the window of ``(p + 1, k + 1)``,
 which for the last transition of an episode ends with the stored final observation.
 
 Validity

@@ -65,7 +65,7 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
 
 def add_arguments(parser) -> None:
     """The command-line flags of `initialize` (train.py and eval.py)."""
-    g = parser.add_argument_group("several processes, one per host (jax.distributed; README \"Several processes\")")
+    g = parser.add_argument_group("several processes, one per host (jax.distributed; docs/training.md, \"Several processes, several machines\")")
     g.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="process 0's address, the same for every process")
     g.add_argument("--num-processes", type=int, default=None, help="processes in the run")
     g.add_argument("--process-id", type=int, default=None, help="this process, 0 .. N-1 (0 writes the files)")

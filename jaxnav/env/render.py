@@ -14,8 +14,8 @@ import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from jaxnav import geometry  # noqa: E402
-from jaxnav.env import EnvParams, EnvState, NavEnv  # noqa: E402
+from jaxnav.env import geometry  # noqa: E402
+from jaxnav.env.navenv import EnvParams, EnvState, NavEnv  # noqa: E402
 
 # One colour per algorithm, so a reader can match lines and bars across every figure.
 ALGO_COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue"}

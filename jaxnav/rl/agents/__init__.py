@@ -6,8 +6,8 @@ them beside the seeds, e.g. ``jax.vmap(update, (0, 0, 0, 0))(states, bufs, keys,
 
     hp = HParams(algorithm="tao_td3")            # or "td3", "sac"; paper defaults
     state = init(key, hp)                         # AgentState; jax.vmap(init, (0, None))(keys, hp)
-    buf = init_replay(hp)                         # jaxnav.replay.ReplayState
-    buf = jaxnav.replay.add_episode(buf, obs, actions, rewards, terminated, length)
+    buf = init_replay(hp)                         # jaxnav.rl.replay.ReplayState
+    buf = jaxnav.rl.replay.add_episode(buf, obs, actions, rewards, terminated, length)
     ok = can_update(buf, hp)                      # buffer holds one mini-batch
     state, metrics = update(state, buf, key, hp)  # one episode of updates (10 critic, 5 actor)
     state, metrics = maybe_update(state, buf, key, hp)   # update gated by can_update
@@ -25,9 +25,9 @@ from typing import Tuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav import replay, tao
-from jaxnav.agents import common, sac, td3
-from jaxnav.agents.common import ALGORITHMS, BACKBONES, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
+from jaxnav.rl import replay, tao
+from jaxnav.rl.agents import common, sac, td3
+from jaxnav.rl.agents.common import ALGORITHMS, BACKBONES, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
 
 __all__ = [
     "ALGORITHMS", "BACKBONES", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams", "stack_hparams", "init", "init_replay", "update",

@@ -31,7 +31,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from jaxnav import networks
+from jaxnav.rl import networks
 
 ALGORITHMS = ("tao_td3", "td3", "sac")
 BACKBONES = ("shared", "separate")

@@ -1,7 +1,7 @@
 """Geometry of generated maps, measured independently of the environment's JAX code.
 
 NumPy float64 throughout, and the rasteriser is matplotlib's point-in-path test, so these figures
-check `jaxnav.worlds` rather than repeat it. Used by `scripts/world_stats.py` to fix and report
+check `jaxnav.env.worlds` rather than repeat it. Used by `scripts/world_stats.py` to fix and report
 the world settings (solidity, pockets, covered fraction, reachability).
 
 A polygon here is `(n, 2)` float64, its ring without padding.

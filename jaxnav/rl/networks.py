@@ -1,6 +1,6 @@
 """Actor-critic networks of Fig. 2 (flax.linen), LeakyReLU in every hidden layer.
 
-Every network input is a window ``(B, H, obs_dim)``, oldest row first (``jaxnav.tao``).
+Every network input is a window ``(B, H, obs_dim)``, oldest row first (``jaxnav.rl.tao``).
 
 * ``Backbone(recurrent=True)`` (TAO-TD3): the per-row feature MLP 128-64 runs on the
   ``(B*H, obs_dim)`` reshape (the paper's Implementation Detail), is reshaped back to
@@ -22,7 +22,7 @@ this CPU's bf16 units are faster; parameters, activations, gate arithmetic and t
 gradients stay float32. The parameter tree is the same in both precisions, so a policy trained in
 one acts in the other.
 
-Backbone sharing (which params feed which head) is handled in ``jaxnav.agents.common``.
+Backbone sharing (which params feed which head) is handled in ``jaxnav.rl.agents.common``.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ PRECISIONS = ("float32", "bfloat16")
 def bf16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
     """``x (..., in) @ w (in, out)`` with bf16 inputs and float32 accumulation -> float32.
 
-    The custom VJP picks each product's precision by what the CPU does fast (README, "Precision";
+    The custom VJP picks each product's precision by what the CPU does fast (docs/performance.md, "Precision";
     2-core Sapphire Rapids, jax 0.10.2): the input gradient ``dy @ w.T`` is bf16 like the forward
     product, while the weight gradient ``x.T @ dy``, which contracts over the batch rows, is
     slower in bf16 than in float32 in every layout tried, so it stays float32 (as exact as
@@ -335,7 +335,7 @@ def backbone_from_rows(backbone: Backbone, variables: dict, rows: jax.Array) -> 
         return (c, h), None
 
     zero = jnp.zeros(rows.shape[:1] + wh.shape[:1], jnp.float32)
-    # unrolled: faster than unroll=1 or 4 in `bench/train_profile.py --rollout-only` (session 11)
+    # unrolled: faster than unroll=1 or 4 in `bench/train_profile.py --rollout-only` (2026-12-14, e21ea36, 2-core AVX-512 Xeon)
     (_, h), _ = jax.lax.scan(step, (zero, zero), jnp.swapaxes(rows, 0, 1), unroll=True)
     return h
 

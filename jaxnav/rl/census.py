@@ -20,8 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav import geometry, tao
-from jaxnav.env import EnvParams, EnvState, NavEnv
+from jaxnav.env import geometry
+from jaxnav.rl import tao
+from jaxnav.env.navenv import EnvParams, EnvState, NavEnv
 
 COLLISION_CLASSES = ("continuous", "wraparound", "late", "lost", "never", "wall")
 TIMEOUT_CLASSES = ("looping", "not_looping")

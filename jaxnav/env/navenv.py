@@ -20,10 +20,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxnav import autoreset, geometry, worlds
+from jaxnav.env import autoreset, geometry, worlds
 from jaxnav._jaxutil import threefry
-from jaxnav.levels import Level
-from jaxnav.spaces import Box, Dict
+from jaxnav.env.spaces import Box, Dict
 
 
 @struct.dataclass
@@ -41,6 +40,23 @@ class EnvState:
     velocity: jax.Array  # (M, 2) obstacle velocity, m/s (zero for static ones)
     time: jax.Array  # () int32, steps taken in this episode
     prev_pos: jax.Array  # (2,) position before the last step (= pos at reset): the swept collision test's segment
+
+
+@struct.dataclass
+class Level:
+    """The start of one episode; `jaxnav.env.levels` saves and loads sets of them.
+    M = max obstacles, V = max vertices (`NavEnv` sizes)."""
+
+    start: jax.Array  # (2,) UAV position at reset
+    goal: jax.Array  # (2,)
+    yaw: jax.Array  # () initial heading
+    centres: jax.Array  # (M, 2) obstacle centres
+    shapes: jax.Array  # (M, V, 2) vertices relative to the centre, ccw, padded with vertex 0
+    num_vertices: jax.Array  # (M,) int32
+    active: jax.Array  # (M,) bool
+    dynamic: jax.Array  # (M,) bool
+    velocity: jax.Array  # (M, 2) initial velocity of the dynamic obstacles
+    noise_key: jax.Array  # (2,) uint32: the key of the reset observation's sensor noise
 
 
 @struct.dataclass
@@ -91,7 +107,7 @@ class EnvParams:
 
 class NavEnv:
     """The navigation environment; holds only static things: the world version (how obstacles are
-    made, `jaxnav.worlds`) and the sizes that fix array shapes. `max_vertices=None` takes the
+    made, `jaxnav.env.worlds`) and the sizes that fix array shapes. `max_vertices=None` takes the
     world's cap (v0: 10, v1: 16)."""
 
     def __init__(
@@ -231,7 +247,7 @@ class NavEnv:
         """One step with auto-reset. action (2,) -> obs (obs_dim,), state, reward (), done (), info.
 
         Under `jax.vmap` (nested too) only the environments that finished sample a new map
-        (`jaxnav.autoreset.where_done`); the results are those of resetting every environment and
+        (`jaxnav.env.autoreset.where_done`); the results are those of resetting every environment and
         selecting, as gymnax's own auto-reset does."""
         params = self.default_params if params is None else params
         key_step, key_reset = jax.random.split(key)
@@ -404,7 +420,7 @@ class NavEnv:
         return self.reset_to_level(self.sample_level(key, params), params)
 
     def sample_level(self, key, params: EnvParams | None = None) -> Level:
-        """What a reset draws from `key` -> `jaxnav.levels.Level`: start and goal, heading,
+        """What a reset draws from `key` -> `jaxnav.env.levels.Level`: start and goal, heading,
         obstacles (this env's world), and the key of the reset observation's noise. The key is
         split in four, in that order: start/goal, heading, obstacles, noise."""
         params = self.default_params if params is None else params
