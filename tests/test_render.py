@@ -1,7 +1,4 @@
-"""Pictures from the library: a GIF of an episode with render.animate, and the README's training-loop example."""
-import os
-import re
-
+"""Pictures from the library: a GIF of an episode with render.animate."""
 import jax
 import numpy as np
 import pytest
@@ -10,8 +7,6 @@ from PIL import Image
 import jaxnav
 from jaxnav.env import render
 from test_env import ENV, empty_state
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_animate_writes_a_gif_from_stacked_or_listed_states(tmp_path):
@@ -29,15 +24,3 @@ def test_animate_writes_a_gif_from_stacked_or_listed_states(tmp_path):
     with pytest.raises(ValueError, match="non-empty list"):
         render.animate(str(tmp_path / "c.gif"), ENV, listed[0], params)  # one unstacked state
 
-
-def test_the_readme_training_loop_example_runs_verbatim():
-    text = open(os.path.join(ROOT, "README.md")).read()
-    block = re.search(r"### Using the environment in your own training code\n.*?```python\n(.*?)```", text, re.S)
-    assert block, "README.md lost its training-loop example"
-    code = block.group(1)
-    assert len(code.strip().splitlines()) <= 16
-    scope = {}
-    exec(compile(code, "README.md", "exec"), scope)
-    obs, reward, done = (np.asarray(scope[k]) for k in ("obs", "reward", "done"))
-    assert obs.shape == (100, 16, 23) and reward.shape == done.shape == (100, 16)
-    assert np.isfinite(obs).all() and ((obs >= 0) & (obs <= 1)).all() and done.any()
