@@ -1,4 +1,4 @@
-"""Run by test_training.py in a fresh process with two forced host devices: a run with its seeds
+"""Run by test_sharded.py in a fresh process with two forced host devices: a run with its seeds
 sharded over both devices must give exactly the parameters of the same run on one device, and
 its evaluation the same metrics."""
 import os

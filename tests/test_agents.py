@@ -119,6 +119,7 @@ def test_gamma_one_allowed():
 # ---------------------------------------------------------------- probes
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["td3", "sac"])
 def test_known_value_terminal_after_one_step(algorithm):
     """Reward 1 and termination after one step: Q = 1 for every (o, u)."""
@@ -193,6 +194,7 @@ def _cue_score(hp, state):
     return float(np.mean(out))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm,learns", [("tao_td3", True), ("td3", False)])
 def test_memory_probe(algorithm, learns):
     hp = agents.HParams(algorithm=algorithm, obs_dim=CUE_D, history=8, replay_capacity=2000,
@@ -215,6 +217,7 @@ def _tree_close(a, b, tol=1e-6):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=tol, atol=tol)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["tao_td3", "sac"])
 def test_vmap_over_seeds_equals_single_seeds(algorithm):
     with jax.default_matmul_precision("highest"):  # no TF32 on GPUs
@@ -240,6 +243,7 @@ def _vmap_equals_single(algorithm):
     assert not np.allclose(v_metrics["critic_loss"][0], v_metrics["critic_loss"][1])
 
 
+@pytest.mark.slow
 def test_update_schedule_soft_update_and_gating():
     hp = small_hp(algorithm="tao_td3")
     state = INIT(jax.random.PRNGKey(0), hp)
@@ -365,6 +369,7 @@ def test_act(algorithm):
 @pytest.mark.parametrize("algorithm,backbone,precision", [
     ("tao_td3", "shared", "float32"), ("tao_td3", "separate", "float32"), ("td3", "shared", "float32"),
     ("sac", "separate", "float32"), ("tao_td3", "shared", "bfloat16")])
+@pytest.mark.slow
 def test_window_policy_acts_as_the_networks_on_observation_windows(algorithm, backbone, precision):
     # The reference is the update path's forward (flax's Backbone on whole observation windows,
     # common.policy), which shares no code with the rows. Stepped through a 30-observation stream

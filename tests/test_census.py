@@ -107,6 +107,7 @@ def test_visible_slots_match_a_float64_reference_on_generated_maps():
 # ---------------------------------------------------------------- recorder = rollouts
 
 
+@pytest.mark.slow
 def test_record_episodes_replays_rollouts_episode_for_episode():
     env, params = jaxnav.make("static3-v0", max_steps_in_episode=60)
     hp = agents.HParams(algorithm="tao_td3", max_episode_steps=60)
@@ -212,6 +213,7 @@ def test_a_moving_obstacle_that_passes_out_of_view_and_rams_from_behind_is_lost(
     assert out["returns"][1] == 1 and out["union_runs"][1] == 1
 
 
+@pytest.mark.slow
 def test_circling_until_timeout_is_looping_and_a_slow_straight_run_is_not():
     params = jaxnav.make("training", num_static=0, max_steps_in_episode=120)[1]
     # Full speed and full turn: a circle of radius 0.5 m every 21 steps, back at the start 5 times.
@@ -294,6 +296,7 @@ def test_classify_picks_the_first_slot_prefers_obstacles_to_walls_and_reads_only
         census.classify(rec, loop_rule="spiral")
 
 
+@pytest.mark.slow
 def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     import importlib.util
     import json

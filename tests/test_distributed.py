@@ -57,6 +57,7 @@ def _files(folder):
             for name in ("metrics.csv", "train_log.csv", os.path.join("policy", "params.msgpack"))}
 
 
+@pytest.mark.slow
 def test_two_processes_equal_one_and_a_lost_process_resumes_to_the_same_result(tmp_path):
     one = tmp_path / "one"
     ref = subprocess.run([sys.executable, "train.py", *RUN, "--out", str(one)], cwd=ROOT, env=_env(2),
@@ -92,6 +93,7 @@ def test_two_processes_equal_one_and_a_lost_process_resumes_to_the_same_result(t
     assert (tmp_path / "e2" / "eval.csv").read_bytes() == (tmp_path / "e1" / "eval.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_setup_mistakes_end_with_a_clear_error_not_a_hang(tmp_path):
     # No process 0: process 1 gives up after the timeout.
     alone = subprocess.run([sys.executable, "train.py", *RUN, "--out", str(tmp_path / "a"), "--coordinator",

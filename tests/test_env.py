@@ -79,6 +79,7 @@ def rollout():
     return names, params, jax.device_get(jax.jit(run)(jax.random.PRNGKey(0)))
 
 
+@pytest.mark.slow
 def test_observations_in_unit_box_and_finite_over_random_episodes(rollout):
     names, _, (obs, r, d, info, *_rest) = rollout
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
@@ -92,6 +93,7 @@ def test_observations_in_unit_box_and_finite_over_random_episodes(rollout):
         assert np.all((r[:, i][~term] >= -1.0) & (r[:, i][~term] <= 0.5 + 1e-6))
 
 
+@pytest.mark.slow
 def test_dynamic_obstacles_stay_in_velocity_box_and_map(rollout):
     names, params, (*_, centres, velocity, dynamic) = rollout
     i = names.index("dynamic")
@@ -213,6 +215,7 @@ def test_sensor_matches_user_ray_casting_on_obstacle_segments(maps):
     assert np.all(np.asarray(scans).min(1) < params.max_range)  # walls are seen
 
 
+@pytest.mark.slow
 def test_sensor_with_a_vertex_cap_below_the_walls_four():
     env = NavEnv(max_vertices=3, world="v0")
     params = env.default_params.replace(min_vertices=3, max_vertices=3, sensor_noise=0.0)
@@ -328,6 +331,7 @@ def _assert_same(got, want, exact: bool):
             np.testing.assert_allclose(g, w, atol=2e-5, rtol=0)
 
 
+@pytest.mark.slow
 def test_vmapped_step_equals_resetting_every_environment(maps):
     params, _, st = maps["training"]
     B = 96
@@ -368,6 +372,7 @@ def test_where_done_rejects_a_bad_chunk():
             autoreset.where_done(env.reset_env, jnp.bool_(True), jax.random.PRNGKey(1), obs, st, params, chunk=chunk)
 
 
+@pytest.mark.slow
 def test_nested_vmap_over_scenarios_and_environments_inside_scan_equals_selecting():
     names = list(jaxnav.SCENARIOS)[:3]
     params = jaxnav.stack_params([jaxnav.make(n)[1].replace(max_steps_in_episode=6) for n in names])
@@ -391,6 +396,7 @@ def test_nested_vmap_over_scenarios_and_environments_inside_scan_equals_selectin
     _assert_same(got, want, exact=False)
 
 
+@pytest.mark.slow
 def test_gradient_flows_through_the_kept_branch_only(maps):
     params, _, st = maps["training"]
     B = 32
@@ -408,6 +414,7 @@ def test_gradient_flows_through_the_kept_branch_only(maps):
     assert np.all(np.asarray(got)[::2] == 0) and np.any(np.asarray(got)[1::2] != 0)
 
 
+@pytest.mark.slow
 def test_is_terminal_discount_and_state_space_agree_with_the_step():
     """gymnax's optional methods are functions of the state alone: they equal what the step that
     produced the state reported (goal, collision incl. the swept test, time limit)."""
@@ -487,6 +494,16 @@ def test_the_unrolled_threefry_defers_to_jax_when_threefry_is_not_partitionable(
 WIDE_VECTORS = {"xla_cpu_prefer_vector_width": 512}
 
 
+def _has_avx512() -> bool:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return "avx512f" in f.read().split()
+    except OSError:  # not Linux: run the test
+        return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _has_avx512(), reason="the 512-bit option is for AVX-512 CPUs (docs/environment.md); this CPU has no AVX-512")
 @pytest.mark.parametrize("scenario", ["training-v1", "dynamic-v0"])
 def test_512_bit_vectors_leave_every_step_unchanged(scenario):
     # Compiled at LLVM's full optimisation (the suite's level 0 does not vectorise, so it could not

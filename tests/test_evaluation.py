@@ -15,6 +15,7 @@ from test_env import ENV, empty_state
 ahead = lambda window, key: jnp.array([1.0, 0.0])  # v = 0.5 m/s straight on
 
 
+@pytest.mark.slow
 def test_identical_keys_give_identical_episodes_across_algorithms():
     env, params = jaxnav.make("static2", max_steps_in_episode=40)
     keys = evaluation.episode_keys(3, 6)
@@ -56,6 +57,7 @@ def test_scripted_policies_give_the_metrics_they_must():
     assert math.isnan(never["velocity"][0])
 
 
+@pytest.mark.slow
 def test_metrics_equal_a_plain_python_loop_over_the_same_episodes():
     env, params = jaxnav.make("dynamic", max_steps_in_episode=50)
     hp = agents.HParams(algorithm="tao_td3", history=5, max_episode_steps=50)
@@ -96,6 +98,7 @@ def steer(window, key):  # reads the window, no matmul: bit-for-bit the same at 
     return jnp.array([0.6, jnp.tanh(3.0 * (beams[:10].mean() - beams[10:].mean()))])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["steer", "td3", "tao_td3"])
 def test_streamed_slots_replay_the_batched_rollouts_episode_for_episode(algo):
     env, params = jaxnav.make("dynamic", max_steps_in_episode=60)
@@ -128,6 +131,7 @@ def test_across_seeds_interval():
     assert math.isnan(evaluation.across_seeds(np.array([0.5]))["ci95"])
 
 
+@pytest.mark.slow
 def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     import eval as eval_cli
 
@@ -172,6 +176,7 @@ def test_bare_scenario_names_mean_the_policys_own_world():
         evaluation.scenarios_for(["all-v7"], v1)
 
 
+@pytest.mark.slow
 def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_present():
     env, params = jaxnav.make("static3", max_steps_in_episode=60)
     hp = agents.HParams(algorithm="tao_td3", history=4, max_episode_steps=60)
@@ -193,6 +198,7 @@ def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_p
         run(5)
 
 
+@pytest.mark.slow
 def test_one_compiled_evaluation_serves_every_configuration_of_a_sweep():
     ev = evaluation
     env, params = jaxnav.make("training", max_steps_in_episode=20)

@@ -12,6 +12,7 @@ cast = jax.jit(geometry.cast_rays)
 R = 7.0
 
 
+@pytest.mark.slow
 def test_cast_rays_random_segments_match_float64_reference():
     rng = np.random.default_rng(0)
     checked = 0
@@ -32,6 +33,7 @@ def test_cast_rays_random_segments_match_float64_reference():
     assert checked > 15000
 
 
+@pytest.mark.slow
 def test_cast_rays_on_generated_maps_match_reference():
     import jaxnav
 
@@ -158,6 +160,7 @@ def test_segments_cross_matches_reference_including_touching_and_collinear():
 nearest = jax.jit(geometry.nearest_segment)
 
 
+@pytest.mark.slow
 def test_nearest_segment_names_the_segment_cast_rays_reads_on_random_segments():
     rng = np.random.default_rng(5)
     checked = hits = 0
@@ -231,6 +234,7 @@ def _ring_edges(rings, num_vertices):
     return segs.reshape(-1, 2, 2), mask.reshape(-1)
 
 
+@pytest.mark.slow
 def test_cast_rays_rings_equals_cast_rays_on_the_ring_edges():
     rng = np.random.default_rng(3)
     checked = exact = 0

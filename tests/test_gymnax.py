@@ -32,6 +32,7 @@ def test_every_scenario_of_every_world_is_registered():
     assert env == GymnaxNavEnv("static3-v0", sensor_noise=0.0) and hash(env) == hash(GymnaxNavEnv("static3-v0", sensor_noise=0.0))
 
 
+@pytest.mark.slow
 def test_gymnax_make_steps_as_the_native_env_on_the_same_keys_and_logs_through_gymnax_wrappers():
     """gymnax.make's env, inside gymnax's own LogWrapper(FlattenObservationWrapper(.)), under
     vmap and scan, against the native env on the same keys; returns logged across auto-resets."""
@@ -98,6 +99,7 @@ def _python(code: str) -> str:
     return out.stdout.strip()
 
 
+@pytest.mark.slow
 def test_import_jaxnav_leaves_gymnax_alone_until_it_is_imported():
     assert _python("import sys, jaxnav\n"
                    "assert 'gymnax' not in sys.modules  # nor JAX's backend started by it\n"
@@ -113,6 +115,7 @@ def test_jaxnav_imports_and_runs_without_gymnax():
                    "print(env.observation_space(params).shape, params.max_steps_in_episode)") == "(23,) 300"
 
 
+@pytest.mark.slow
 def test_step_equals_gymnax_base_step_which_resets_every_environment():
     genv, params = gymnax.make("JaxNav-dynamic-v1", max_steps_in_episode=4)
     n = 24

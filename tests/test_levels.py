@@ -116,6 +116,7 @@ def test_bad_level_files_raise_a_clear_error(saved, tmp_path):
         levels.meta_for(env, "static3-v0")
 
 
+@pytest.mark.slow
 def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     """save_levels.py writes the maps of a seeded evaluation; evaluate(levels=...) and eval.py
     --levels on them give that evaluation's numbers, episode for episode."""

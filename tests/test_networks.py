@@ -21,6 +21,7 @@ def _init(module, *args):
     return module.init(jax.random.PRNGKey(1), *args)
 
 
+@pytest.mark.slow
 def test_shapes_paper_sizes():
     w = _window()
     bb = networks.Backbone(recurrent=True)
@@ -116,6 +117,7 @@ def test_sample_tanh_gaussian_log_prob_consistent():
     np.testing.assert_allclose(logp, naive, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", [(64, 64), (64, 256), (256, 64), (3, 5, 7)])
 def test_orthogonal_init_equals_jax_orthogonal(shape):
     for seed in range(3):
@@ -183,6 +185,7 @@ def test_bf16_matmul_and_its_vjp_match_float32():
     assert _rel(y, y32) > 1e-4
 
 
+@pytest.mark.slow
 def test_bf16_lstm_matches_flax_lstm_forward_and_gradients():
     """`BF16LSTM` with `lstm_final_state`'s hand-written VJP against flax's OptimizedLSTMCell under
     autodiff, the same parameters: a wrong term in the VJP gives O(1) errors, rounding 1e-2."""
@@ -205,6 +208,7 @@ def test_bf16_lstm_matches_flax_lstm_forward_and_gradients():
     assert max(jax.tree.leaves(lstm)) < BF16_RTOL, lstm
 
 
+@pytest.mark.slow
 def test_lstm_vjp_is_exact_in_float32():
     """The hand-written VJP of `lstm_final_state`, multiplying in float32, is autodiff's gradient
     of the same forward pass (flax's cell) to float32 rounding: the math, without bf16's noise."""
@@ -234,6 +238,7 @@ def test_lstm_vjp_is_exact_in_float32():
         np.testing.assert_allclose(g, r, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_bf16_agents_same_init_and_close_gradients():
     from jaxnav.rl.agents import common
     for algo in ("tao_td3", "sac"):

@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = ["--algo", "td3", "--seeds", "2", "--episodes", "8", "--eval-every", "2", "--chunk-episodes", "2", "--eval-episodes", "2",
@@ -50,6 +51,7 @@ def _start(out, tmp_path, log="log", **die):
                             text=True)
 
 
+@pytest.mark.slow
 def test_sigkill_inside_checkpoint_writes_and_at_random_then_resume_is_exact(tmp_path):
     full = _start(tmp_path / "full", tmp_path)
     assert full.wait(timeout=600) == 0, full.stderr.read()

@@ -12,6 +12,7 @@ rejax = pytest.importorskip("rejax")
 import jaxnav  # noqa: E402
 
 
+@pytest.mark.slow
 def test_rejax_td3_trains_a_few_thousand_steps_on_the_native_env():
     env, params = jaxnav.make("training-v1")
     steps = 4096

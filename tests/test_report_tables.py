@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from jaxnav.rl.evaluation import METRICS, across_seeds
 
@@ -147,6 +148,7 @@ def _welch_reference(a, b):
     return (ci.high + ci.low) / 2, (ci.high - ci.low) / 2
 
 
+@pytest.mark.slow
 def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(tmp_path):
     rng = np.random.default_rng(0)
     rates = {name: {m: rng.uniform(0.0, 0.3 if m != "goal_rate" else 1.0, (10, 4)) for m in

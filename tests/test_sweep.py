@@ -36,6 +36,7 @@ def alone(swept, tmp_path_factory):
             for c, setting in enumerate(swept[0].settings())]
 
 
+@pytest.mark.slow
 def test_a_2x2_sweep_equals_the_four_runs_made_separately(swept, alone):
     config, ts, out = swept
     assert config.rows == 8 and [s["critic_lr"] for s in config.settings()] == [1e-4, 1e-3, 1e-4, 1e-3]
@@ -55,6 +56,7 @@ def test_a_2x2_sweep_equals_the_four_runs_made_separately(swept, alone):
             np.testing.assert_allclose(float(g["return"]), float(w["return"]), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_sweep_of_one_value_is_the_plain_run_bit_for_bit(alone, tmp_path):
     plain, plain_dir = alone[0]  # the grid's first configuration has the paper's rates
     assert RunConfig(**BASE, hp=TINY).hparams() == RunConfig(**BASE, hp={**TINY, "actor_lr": 1e-4, "critic_lr": 1e-4}).hparams()
@@ -66,6 +68,7 @@ def test_a_sweep_of_one_value_is_the_plain_run_bit_for_bit(alone, tmp_path):
     assert "config" not in want[0]  # plain runs keep their format
 
 
+@pytest.mark.slow
 def test_sweep_folders_are_keyed_by_configuration_and_evaluated_per_configuration(swept, tmp_path):
     config, ts, out = swept
     listing = json.loads((out / "policy" / "sweep.json").read_text())
@@ -89,6 +92,7 @@ def test_sweep_folders_are_keyed_by_configuration_and_evaluated_per_configuratio
     assert len(rows) == 8 and {r["config"] for r in rows} == set(labels) and {r["algo"] for r in rows} == {"td3"}
 
 
+@pytest.mark.slow
 def test_resuming_a_sweep_refuses_another_grid(swept):
     config, _, out = swept
     other = RunConfig(**{**config.to_json(), "sweep": {"actor_lr": [1e-4, 1e-3]}})

@@ -1,4 +1,5 @@
-"""Training loop: vmapped seeds equal single seeds, interrupted runs resume exactly, sane short runs."""
+"""Training loop: vmapped seeds equal single seeds, interrupted runs resume exactly, sane short runs,
+clear errors. The chunking of a run is in test_chunks.py, seeds over two devices in test_sharded.py."""
 import json
 import os
 
@@ -15,12 +16,20 @@ TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4,
             replay_capacity=2000)
 
 
+@pytest.fixture(scope="module")
+def td3_runner():
+    """The compiled programs of a 2-seed TINY TD3 run, evaluated every 2 episodes on 2 maps: the
+    number of episodes and the chunk size do not enter them, so the runs below share one `Run`."""
+    return Run(RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY))
+
+
 def tiny_trainer(algo):
     env, params = jaxnav.make("training", max_steps_in_episode=60)
     hp = agents.HParams(algorithm=algo, max_episode_steps=60, **TINY)
     return training.make_train(hp, env, params, eval_episodes=4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", agents.ALGORITHMS)
 def test_short_vmapped_runs_are_finite_sane_and_equal_single_seeds(algo):
     tr = tiny_trainer(algo)
@@ -40,9 +49,10 @@ def test_short_vmapped_runs_are_finite_sane_and_equal_single_seeds(algo):
                      ts.agent.params, ts_1.agent.params)
 
 
-def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
+@pytest.mark.slow
+def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, td3_runner):
     config = RunConfig(algorithm="td3", seeds=2, episodes=4, eval_every=2, eval_episodes=2, hp=TINY)
-    runner = Run(config)
+    runner = td3_runner
     quiet = lambda *a, **k: None
     full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
     half = RunConfig(**{**config.to_json(), "episodes": 2})
@@ -64,10 +74,11 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     jax.tree.map(np.testing.assert_array_equal, params["actor"], full.agent.params["actor"])
 
 
-def test_resume_before_the_first_checkpoint_starts_afresh_and_still_checks_settings(tmp_path):
+@pytest.mark.slow
+def test_resume_before_the_first_checkpoint_starts_afresh_and_still_checks_settings(tmp_path, td3_runner):
     """A requeued job repeats its command, --resume included, whenever it was stopped."""
     config = RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY)
-    runner = Run(config)
+    runner = td3_runner
     quiet = lambda *a, **k: None
     full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
     lines = []
@@ -139,6 +150,7 @@ def test_cli_help_shows_every_hyperparameter_with_its_default():
     assert "(default: None)" not in text
 
 
+@pytest.mark.slow
 def test_cli_uses_one_host_device_per_core_unless_xla_flags_are_set():
     import subprocess
     import sys
@@ -154,22 +166,12 @@ def test_cli_uses_one_host_device_per_core_unless_xla_flags_are_set():
     assert out.stdout.split()[-2] == "1"  # the user's own XLA_FLAGS win
 
 
-def test_seed_axis_sharded_over_two_devices_equals_one_device():
-    import subprocess
-    import sys
-
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = env.get("XLA_FLAGS", "--xla_backend_optimization_level=0") + " --xla_force_host_platform_device_count=2"
-    script = os.path.join(os.path.dirname(__file__), "sharded_run.py")
-    out = subprocess.run([sys.executable, script], env=env, capture_output=True, text=True, timeout=900)
-    assert out.returncode == 0 and "SHARDED-EQUAL" in out.stdout, out.stdout[-2000:] + out.stderr[-4000:]
-
-
-def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path):
+@pytest.mark.slow
+def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path, td3_runner, monkeypatch):
     from jaxnav.rl.experiment import load_checkpoint
 
     config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, chunk_episodes=2, eval_episodes=2, hp=TINY)
-    runner = Run(config)
+    runner = td3_runner
     real_chunk, calls = runner.train_and_evaluate, []
 
     def chunk_with_nan_in_second(ts, first, blocks, block):  # a loss going NaN in episode 4 (2nd of chunk 2), seed 1
@@ -179,52 +181,10 @@ def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_chec
             log = {**log, "critic_loss": log["critic_loss"].at[1, 1].set(jnp.nan)}
         return ts, log, ev
 
-    runner.train_and_evaluate = chunk_with_nan_in_second
+    monkeypatch.setattr(runner, "train_and_evaluate", chunk_with_nan_in_second)
     with pytest.raises(FloatingPointError, match="critic_loss is not finite at episode 4, seed 1"):
         run(config, str(tmp_path), log=lambda *a, **k: None, runner=runner)
     assert not os.path.exists(tmp_path / "policy")
     saved = load_checkpoint(str(tmp_path), runner.initial_state())
     assert int(saved.episode[0]) == 2  # the last good chunk's checkpoint, not the poisoned one
     assert open(tmp_path / "metrics.csv").read().count("\n") == 1 + 2  # header + 2 seeds at episode 2
-
-
-def test_evaluations_inside_the_program_give_the_same_run_whatever_the_chunk(tmp_path):
-    """A run's results do not depend on how many episodes (and evaluations) one program holds: one
-    evaluation per program, all of them in one, and a stop-and-resume between programs of a third
-    size give the same CSVs and final state; every evaluation prints its progress line in order,
-    from inside the program or, for a program of one block, on its return. JAX's persistent cache
-    (the suite keeps one, see conftest) refuses programs with host callbacks, so it keeps the
-    one-block programs (reporting on return) and not the others (printing from inside)."""
-    # eval_episodes=3: programs no other test compiles, so the cache entries counted are this test's
-    base = dict(algorithm="td3", seeds=2, episodes=7, eval_every=2, eval_episodes=3, hp=TINY)
-    cache = os.environ["JAX_COMPILATION_CACHE_DIR"]
-    kept = lambda: {f for f in os.listdir(cache) if f.startswith("jit__train_and_evaluate-")}
-    # Episodes and chunks do not enter the compiled functions, so the three runs share them; each
-    # program shape (blocks x block) still compiles on its own.
-    runner = Run(RunConfig(**base))
-    outputs = {}
-    # per_eval: programs (1 x 2) and (1 x 1), both new and kept; one_program: (3 x 2), not kept,
-    # then (1 x 1) again; resumed: (2 x 2), not kept, then (1 x 2) and (1 x 1) again.
-    for (name, chunk), new_entries in zip([("per_eval", 2), ("one_program", None), ("resumed", 4)], [2, 0, 0]):
-        before = kept()
-        config = RunConfig(**base, chunk_episodes=chunk)
-        lines = []
-        out = str(tmp_path / name)
-        if name == "resumed":  # stopped after its first program (4 episodes), resumed with another chunk
-            run(RunConfig(**{**base, "episodes": 4}, chunk_episodes=4), out, log=lambda *a, **k: None, runner=runner)
-            config = RunConfig(**base, chunk_episodes=6)
-            ts = run(config, out, resume=True, log=lambda m, **k: lines.append(m), runner=runner)
-        else:
-            ts = run(config, out, log=lambda m, **k: lines.append(m), runner=runner)
-        progress = [int(m.split()[1].split("/")[0]) for m in lines if m.startswith("episode")]
-        assert progress == ([6, 7] if name == "resumed" else [2, 4, 6, 7]), lines
-        outputs[name] = (ts, *(open(os.path.join(out, f)).read() for f in ("metrics.csv", "train_log.csv")))
-        assert len(kept() - before) == new_entries, (name, sorted(kept() - before))
-    ref = outputs["per_eval"]
-    assert ref[1].count("\n") == 1 + 4 * 2  # header + 4 evaluations x 2 seeds
-    for name in ("one_program", "resumed"):
-        assert outputs[name][1:] == ref[1:], name
-        jax.tree.map(np.testing.assert_array_equal, outputs[name][0], ref[0])
-    assert [RunConfig(eval_every=e).chunk_size for e in (100, 300, 2000)] == [1000, 900, 2000]
-    with pytest.raises(ValueError, match=r"chunk_episodes must be a positive multiple of eval_every \(100\), got 250"):
-        RunConfig(chunk_episodes=250).validate()

@@ -11,51 +11,66 @@ from jaxnav.env import mapstats, scenarios, worlds
 from reference import point_in_polygon_ref, point_segment_distance_ref
 
 # sha256 (first 16 hex digits) of 8 resets and 120 auto-reset steps of fixed actions per scenario,
-# computed with the code that trained the committed v0 results (git 9b92290, before world versions),
-# under this suite's compiler settings (conftest.py: LLVM level 0, which rounds differently from
-# the default level, so the digests are those of the same program compiled the same way).
+# one compiled program per world with the scenario's params as its argument (`_digest`), under
+# this suite's compiler settings (conftest.py: LLVM level 0, which rounds differently from the
+# default level, so the digests are those of the same program compiled the same way). v0's were
+# computed with the code that trained the committed v0 results (git 9b92290, before world
+# versions, where the bare names were v0), v1's at git 567e123, before the environment drew
+# through _jaxutil.threefry (the committed v1 runs were trained and evaluated on these maps); both
+# commits and today's code give the same digests (checked 2026-12-17, when this program replaced
+# one that compiled every scenario's steps on their own).
 V0_DIGESTS = {
-    "static1": "42389d6e381d5286",
-    "training": "eaaf90c18ca9afa3",
-    "static2": "a6fd235d3fe46e56",
-    "static3": "04d81a75f16ea417",
-    "dynamic": "6aeb9ebeb2378a88",
+    "static1": "73248af37b2864d6",
+    "training": "ce2d9195daa03b7e",
+    "static2": "70399e9978e843ec",
+    "static3": "c101c910eb4f7140",
+    "dynamic": "ce711a1a33483ad5",
 }
-# The same for world v1, computed at git 567e123, before the environment drew through
-# _jaxutil.threefry (the committed v1 runs were trained and evaluated on these maps).
 V1_DIGESTS = {
-    "static1": "83a51f52221d7db5",
-    "training": "dfc496b79257947b",
-    "static2": "ee124a06aedc57b4",
-    "static3": "6e02213a89e89964",
-    "dynamic": "7e5facad11360ba0",
+    "static1": "b25039ad6f2de571",
+    "training": "2b1a6591a33274b4",
+    "static2": "6b87bc0dbce8f9f6",
+    "static3": "560a2890c06ef419",
+    "dynamic": "213d24c8e4a9e850",
 }
+_PROGRAMS = {}
+
+
+def _program(world: str):
+    """The digest's program for one world: params -> every array hashed, (resets, steps)."""
+    if world not in _PROGRAMS:
+        env, _ = jaxnav.make(f"training-{world}")
+        act = jnp.stack([jnp.sin(jnp.arange(8.0)), jnp.cos(jnp.arange(8.0))], -1)
+
+        def run(params):
+            obs, st = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(7), 8), params)
+
+            def body(st, k):
+                obs, st, r, d, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(jax.random.split(k, 8), st, act, params)
+                return st, (obs, r, d)
+
+            _, outs = jax.lax.scan(body, st, jax.random.split(jax.random.PRNGKey(3), 120))
+            return (obs, st.pos, st.yaw, st.goal, st.centres, st.shapes[:, :, :10], st.num_vertices, st.active,
+                    st.velocity, *outs)
+
+        _PROGRAMS[world] = jax.jit(run)
+    return _PROGRAMS[world]
 
 
 def _digest(name: str) -> str:
-    env, params = jaxnav.make(name)
-    keys = jax.random.split(jax.random.PRNGKey(7), 8)
-    obs, st = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
     h = hashlib.sha256()
-    for a in (obs, st.pos, st.yaw, st.goal, st.centres, st.shapes[:, :, :10], st.num_vertices, st.active, st.velocity):
-        h.update(np.asarray(a).tobytes())
-    act = jnp.stack([jnp.sin(jnp.arange(8.0)), jnp.cos(jnp.arange(8.0))], -1)
-
-    def body(st, k):
-        obs, st, r, d, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(jax.random.split(k, 8), st, act, params)
-        return st, (obs, r, d)
-
-    _, outs = jax.lax.scan(body, st, jax.random.split(jax.random.PRNGKey(3), 120))
-    for a in outs:
+    for a in _program(scenarios.world_of(name))(jaxnav.make(name)[1]):
         h.update(np.asarray(a).tobytes())
     return h.hexdigest()[:16]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(V0_DIGESTS))
 def test_v0_is_unchanged_bit_for_bit(scenario):
     assert _digest(f"{scenario}-v0") == V0_DIGESTS[scenario]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(V1_DIGESTS))
 def test_v1_is_unchanged_bit_for_bit(scenario):
     assert _digest(f"{scenario}-v1") == V1_DIGESTS[scenario]
@@ -92,6 +107,7 @@ def v1_maps():
     return out
 
 
+@pytest.mark.slow
 def test_v1_obstacles_lie_inside_the_map(v1_maps):
     for name, (env, params, st) in v1_maps.items():
         verts = st.centres[:, :, None, :] + st.shapes  # padding repeats vertex 0, so it is covered
@@ -99,6 +115,7 @@ def test_v1_obstacles_lie_inside_the_map(v1_maps):
         assert np.all(inside.all(axis=(-1, -2)) | ~st.active), name
 
 
+@pytest.mark.slow
 def test_v1_start_and_goal_clear_by_the_footprint_only(v1_maps):
     near = 0
     for name, (env, params, st) in v1_maps.items():
@@ -113,6 +130,7 @@ def test_v1_start_and_goal_clear_by_the_footprint_only(v1_maps):
     assert near > 50
 
 
+@pytest.mark.slow
 def test_v1_fills_its_slots_and_uses_the_vertex_cap(v1_maps):
     for name, (env, params, st) in v1_maps.items():
         count = params.num_static + params.num_dynamic
@@ -123,6 +141,7 @@ def test_v1_fills_its_slots_and_uses_the_vertex_cap(v1_maps):
         assert nv.min() == params.min_vertices == 8 and nv.max() == params.max_vertices == 16 == env.max_vertices
 
 
+@pytest.mark.slow
 def test_v1_covered_fraction_is_rho(v1_maps):
     """The calibration holds on maps it was not fitted on (other seed), at 10 cm raster."""
     for name, (env, params, st) in v1_maps.items():
@@ -130,6 +149,7 @@ def test_v1_covered_fraction_is_rho(v1_maps):
         assert abs(cov.mean() - params.density) < 0.025, (name, cov.mean())
 
 
+@pytest.mark.slow
 def test_v1_is_far_less_convex_than_v0():
     figs = {}
     for version in ("v0", "v1"):
