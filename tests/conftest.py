@@ -4,9 +4,9 @@ the tests compile at level 0 (benchmarks in bench/ do not).
 
 Many tests compile the same program again (every module starts from cleared caches, and the
 subprocess tests start new processes), so the session keeps JAX's persistent compilation cache in
-a fresh folder of its own: a program compiled once is loaded, not recompiled, by later tests, by
-the processes they start and by the other pytest-xdist workers (all inherit the environment of
-the process that made the folder). A cached executable is the one that was compiled, so nothing
+a fresh folder of its own: a program compiled once is loaded, not recompiled, by later tests of the
+same pytest process and by the processes they start (they inherit the environment); each
+pytest-xdist worker has a sub-folder of its own. A cached executable is the one that was compiled, so nothing
 computed changes; the folder is new each session, so no test reads a program compiled by an
 older checkout.
 
@@ -21,7 +21,11 @@ os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
 if "JAXNAV_TEST_XLA_CACHE" not in os.environ:  # the first process of the session (not an xdist worker)
     os.environ["JAXNAV_TEST_XLA_CACHE"] = tempfile.mkdtemp(prefix="jaxnav-test-xla-cache-")
     atexit.register(shutil.rmtree, os.environ["JAXNAV_TEST_XLA_CACHE"], ignore_errors=True)
-os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ["JAXNAV_TEST_XLA_CACHE"]
+# Each xdist worker keeps its own sub-folder: a worker runs whole files one after another, so a
+# test that counts the entries its programs add (test_chunks.py) sees only its own.
+_worker = os.path.join(os.environ["JAXNAV_TEST_XLA_CACHE"], os.environ.get("PYTEST_XDIST_WORKER", "main"))
+os.makedirs(_worker, exist_ok=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _worker
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -89,3 +89,22 @@ def test_the_path_pattern_finds_absolute_paths_only(text, expected):
 ])
 def test_the_work_period_pattern_finds_numbered_work_periods_only(text, expected):
     assert bool(WORK_PERIOD.search(text)) is expected
+
+
+
+def test_the_tested_lowest_versions_are_the_floors_of_pyproject():
+    """.ci/run installs .ci/lowest.txt and runs the fast tier: it must pin exactly the floors."""
+    def version(v):
+        parts = [int(x) for x in v.split(".")]
+        while parts and parts[-1] == 0:
+            parts.pop()
+        return parts
+
+    text = open(os.path.join(ROOT, "pyproject.toml")).read()
+    deps = text[text.index("dependencies = ["):]
+    floors = dict(re.findall(r'"([A-Za-z0-9_.-]+)>=([0-9.]+)"', deps[:deps.index("]")]))
+    pins = dict(re.findall(r"^([A-Za-z0-9_.-]+)==([0-9.]+)$", open(os.path.join(ROOT, ".ci", "lowest.txt")).read(), re.M))
+    assert len(floors) == 7 and set(floors) <= set(pins), (floors, pins)
+    for name, floor in floors.items():
+        assert version(pins[name]) == version(floor), (name, floor, pins[name])
+    assert pins["jaxlib"] == pins["jax"]
