@@ -186,11 +186,10 @@ def test_occupancy_and_reachability_on_hand_built_maps():
     box = np.array([[2, 2], [4, 2], [4, 6], [2, 6]], float)
     occ = mapstats.occupancy([box, box + 1.0], 10.0, 0.05)  # overlapping boxes: union 8 + 8 - 3
     assert occ.mean() == pytest.approx(13.0 / 100.0, abs=2e-3)
+    pytest.importorskip("shapely")  # exact reachability (more in tests/test_mapstats.py)
     wall = np.array([[4.9, 0], [5.1, 0], [5.1, 10], [4.9, 10]], float)
-    occ = mapstats.occupancy([wall], 10.0, 0.05)
-    assert not mapstats.reachable(occ, 10.0, 0.2, (2, 5), (8, 5))
-    assert mapstats.reachable(occ, 10.0, 0.2, (2, 5), (2, 8))
+    assert not mapstats.reachable([wall], 10.0, 0.2, (2, 5), (8, 5), 0.5)
+    assert mapstats.reachable([wall], 10.0, 0.2, (2, 5), (2, 8), 0.5)
     gap = [wall * [1, 0.45], wall * [1, 0.45] + [0, 5.5]]  # a 1 m gap at y in [4.5, 5.5]
-    occ = mapstats.occupancy(gap, 10.0, 0.05)
-    assert mapstats.reachable(occ, 10.0, 0.2, (2, 5), (8, 5))
-    assert not mapstats.reachable(occ, 10.0, 0.6, (2, 5), (8, 5))  # the disk no longer fits
+    assert mapstats.reachable(gap, 10.0, 0.2, (2, 5), (8, 5), 0.5)
+    assert not mapstats.reachable(gap, 10.0, 0.6, (2, 5), (8, 5), 0.5)  # the disk no longer fits

@@ -4,6 +4,9 @@ NumPy float64 throughout, and the rasteriser is matplotlib's point-in-path test,
 check `jaxnav.env.worlds` rather than repeat it. Used by `scripts/world_stats.py` to fix and report
 the world settings (solidity, pockets, covered fraction, reachability).
 
+Everything here is NumPy and matplotlib except `reachable`, which imports shapely (the `test`
+extra) when called, so `import jaxnav` never needs it.
+
 A polygon here is `(n, 2)` float64, its ring without padding.
 """
 from __future__ import annotations
@@ -90,11 +93,14 @@ def occupancy(polys: list[np.ndarray], map_size: float, cell: float = 0.05) -> n
     return occ.reshape(n, n)
 
 
-def polygons(states, i: int) -> list[np.ndarray]:
+def polygons(states, i: int, static_only: bool = False) -> list[np.ndarray]:
     """The active obstacles of map i of a batch of `EnvState`s (NumPy arrays) as float64 rings,
-    padding dropped."""
+    padding dropped; with `static_only`, the dynamic obstacles (`states.dynamic`) dropped too."""
     out = []
-    for j in np.flatnonzero(states.active[i]):
+    keep = np.asarray(states.active[i], bool)
+    if static_only:
+        keep = keep & ~np.asarray(states.dynamic[i], bool)
+    for j in np.flatnonzero(keep):
         n = int(states.num_vertices[i, j])
         out.append(np.asarray(states.centres[i, j], np.float64) + np.asarray(states.shapes[i, j, :n], np.float64))
     return out
@@ -105,42 +111,52 @@ def covered(states, map_size: float, cell: float = 0.05) -> np.ndarray:
     return np.array([occupancy(polygons(states, i), map_size, cell).mean() for i in range(states.pos.shape[0])])
 
 
-def reachable(occ: np.ndarray, map_size: float, radius: float, start, goal) -> bool:
-    """Can a disk of `radius` move from `start` to `goal` through the free cells of `occ`?
-    Conservative to one cell: the disk's centre may use a cell whose centre is more than
-    `radius` from every occupied cell centre and from the walls (4-connected flood fill)."""
-    n = occ.shape[0]
-    cell = map_size / n
-    k = int(np.ceil(radius / cell))
-    blocked = np.zeros_like(occ)
-    for dy in range(-k, k + 1):
-        for dx in range(-k, k + 1):
-            if (dx * dx + dy * dy) * cell * cell > radius * radius:
-                continue
-            shifted = np.zeros_like(occ)
-            ys, yd = slice(max(dy, 0), n + min(dy, 0)), slice(max(-dy, 0), n + min(-dy, 0))
-            xs, xd = slice(max(dx, 0), n + min(dx, 0)), slice(max(-dx, 0), n + min(-dx, 0))
-            shifted[yd, xd] = occ[ys, xs]
-            blocked |= shifted
-    centres = (np.arange(n) + 0.5) * cell
-    near_wall = (centres < radius) | (centres > map_size - radius)
-    blocked |= near_wall[:, None] | near_wall[None, :]
-    free = ~blocked
-    cell_of = lambda p: (min(int(p[1] / cell), n - 1), min(int(p[0] / cell), n - 1))
-    s, g = cell_of(start), cell_of(goal)
-    if not (free[s] and free[g]):
+QUAD_SEGS = 32  # buffer segments per quarter circle in `reachable`
+
+
+def buffer_excess(radius: float, quad_segs: int = QUAD_SEGS) -> float:
+    """How far `reachable`'s grown obstacles may reach past the exact offset by `radius`, m."""
+    return radius * (1.0 / np.cos(np.pi / (2 * quad_segs)) - 1.0)
+
+
+def reachable(polys: list[np.ndarray], map_size: float, radius: float, start, goal, goal_radius: float,
+              quad_segs: int = QUAD_SEGS) -> bool:
+    """Can a disk of `radius` move from `start` to within `goal_radius` of `goal` among `polys`?
+    Exact geometry (shapely >= 2.0, imported here, so only this function needs it), no raster.
+
+    The free set of the disk's centre is the open square (radius, map_size - radius)² minus the
+    union of the polygons grown by `radius` (their closed offsets): a centre exactly `radius` from
+    an obstacle or a wall touches it, and the environment counts touching as a collision. The map
+    is solvable iff the connected component of the free set that holds `start` has a point within
+    `goal_radius` of `goal` (the environment's goal test is `|pos - goal| <= goal_radius`), i.e.
+    iff that component's distance to `goal` is below `goal_radius` (a nearest point of its closure
+    at a positive distance lies on its boundary, which is not free). A `start` that is not free
+    is not solvable. Parts of a MultiPolygon that touch at a point are separate components, so a
+    gap exactly 2·radius wide is closed.
+
+    Tolerance, towards "closed" only: GEOS approximates each round join of a buffer by chords whose
+    ends lie on the circle, so its buffer is inscribed in the true offset, slightly smaller. The
+    chords span at most 1.5 quanta of π/(2·quad_segs) each (GEOS rounds the number of chords), so
+    buffering by radius / cos(π/(2·quad_segs)) puts every chord at least `radius` from the
+    polygon: the grown obstacles contain the exact offset and exceed it by at most
+    radius·(1/cos(π/(2·quad_segs)) - 1), 0.24 mm for a 0.2 m disk at quad_segs = 32. A map called
+    open is open; a map called closed is open at most through a gap less than 0.5 mm wider than
+    the disk. (GEOS also fills concavities shallower than 1% of the buffer distance before
+    buffering, which again only grows the obstacles.)"""
+    import shapely
+
+    grown = radius + buffer_excess(radius, quad_segs)
+    free = shapely.box(radius, radius, map_size - radius, map_size - radius)
+    if polys:
+        rings = np.array([shapely.polygons(np.asarray(p, np.float64)) for p in polys])
+        bad = ~shapely.is_valid(rings)  # a generated star polygon is simple; repair anything else
+        if bad.any():
+            rings[bad] = shapely.make_valid(rings[bad])
+        free = shapely.difference(free, shapely.union_all(shapely.buffer(rings, grown, quad_segs=quad_segs)))
+    parts = shapely.get_parts(free)
+    if len(parts) == 0:
         return False
-    reached = np.zeros_like(free)
-    reached[s] = True
-    while True:
-        grown = reached.copy()
-        grown[1:] |= reached[:-1]
-        grown[:-1] |= reached[1:]
-        grown[:, 1:] |= reached[:, :-1]
-        grown[:, :-1] |= reached[:, 1:]
-        grown &= free
-        if grown[g]:
-            return True
-        if (grown == reached).all():
-            return False
-        reached = grown
+    home = parts[shapely.contains_xy(parts, float(start[0]), float(start[1]))]  # interiors are disjoint
+    if len(home) == 0:
+        return False
+    return bool(shapely.distance(home[0], shapely.points(float(goal[0]), float(goal[1]))) < goal_radius)
