@@ -31,7 +31,7 @@ import numpy as np
 from jaxnav.env import scenarios
 from jaxnav.env.navenv import Level, NavEnv
 
-__all__ = ["FORMAT_VERSION", "Level", "check_meta", "field_specs", "load", "meta_for", "num_levels", "save"]
+__all__ = ["FORMAT_VERSION", "Level", "check_meta", "field_specs", "from_polygons", "load", "meta_for", "num_levels", "save"]
 
 FORMAT_VERSION = 1
 
@@ -58,6 +58,29 @@ def meta_for(env: NavEnv, scenario: str, **extra) -> dict:
 
 def num_levels(levels: Level) -> int:
     return int(np.shape(levels.start)[0])
+
+
+def from_polygons(polygons, start, goal, max_obstacles: int = 12, max_vertices: int = 16, yaw: float = 0.0) -> Level:
+    """A hand-built level: static obstacles from absolute counter-clockwise rings (a list of (n, 2),
+    3 <= n <= max_vertices), start and goal (2,). Each obstacle's centre is its vertices' mean;
+    the shapes are padded with vertex 0, as the environment's are."""
+    M, V = max_obstacles, max_vertices
+    if len(polygons) > M:
+        raise ValueError(f"at most max_obstacles={M} polygons, got {len(polygons)}")
+    centres, shapes, nv = np.zeros((M, 2), np.float32), np.zeros((M, V, 2), np.float32), np.full(M, 3, np.int32)
+    for k, ring in enumerate(polygons):
+        ring = np.asarray(ring, np.float64)
+        if not 3 <= len(ring) <= V:
+            raise ValueError(f"polygon {k} has {len(ring)} vertices; allowed 3..max_vertices={V}")
+        centres[k] = ring.mean(0)
+        shapes[k, : len(ring)] = ring - ring.mean(0)
+        shapes[k, len(ring):] = shapes[k, 0]
+        nv[k] = len(ring)
+    active = np.arange(M) < len(polygons)
+    return Level(start=jnp.asarray(start, jnp.float32), goal=jnp.asarray(goal, jnp.float32),
+                 yaw=jnp.float32(yaw), centres=jnp.asarray(centres), shapes=jnp.asarray(shapes),
+                 num_vertices=jnp.asarray(nv), active=jnp.asarray(active), dynamic=jnp.zeros(M, bool),
+                 velocity=jnp.zeros((M, 2), jnp.float32), noise_key=jnp.zeros(2, jnp.uint32))
 
 
 def take(levels: Level, index) -> Level:

@@ -4,7 +4,7 @@ NumPy float64 throughout, and the rasteriser is matplotlib's point-in-path test,
 check `jaxnav.env.worlds` rather than repeat it. Used by `scripts/world_stats.py` to fix and report
 the world settings (solidity, pockets, covered fraction, reachability).
 
-Everything here is NumPy and matplotlib except `reachable`, which imports shapely (the `test`
+Everything here is NumPy and matplotlib except `reachable` and `shortest_path_length`, which import shapely (the `test`
 extra) when called, so `import jaxnav` never needs it.
 
 A polygon here is `(n, 2)` float64, its ring without padding.
@@ -145,6 +145,15 @@ def reachable(polys: list[np.ndarray], map_size: float, radius: float, start, go
     buffering, which again only grows the obstacles.)"""
     import shapely
 
+    home = _home_component(polys, map_size, radius, start, quad_segs)
+    return home is not None and bool(shapely.distance(home, shapely.points(float(goal[0]), float(goal[1]))) < goal_radius)
+
+
+def _home_component(polys, map_size: float, radius: float, start, quad_segs: int):
+    """The connected component of the disk centre's free set (see `reachable`) that holds
+    `start`, a shapely Polygon, or None when `start` is not free."""
+    import shapely
+
     grown = radius + buffer_excess(radius, quad_segs)
     free = shapely.box(radius, radius, map_size - radius, map_size - radius)
     if polys:
@@ -154,9 +163,52 @@ def reachable(polys: list[np.ndarray], map_size: float, radius: float, start, go
             rings[bad] = shapely.make_valid(rings[bad])
         free = shapely.difference(free, shapely.union_all(shapely.buffer(rings, grown, quad_segs=quad_segs)))
     parts = shapely.get_parts(free)
-    if len(parts) == 0:
-        return False
-    home = parts[shapely.contains_xy(parts, float(start[0]), float(start[1]))]  # interiors are disjoint
-    if len(home) == 0:
-        return False
-    return bool(shapely.distance(home[0], shapely.points(float(goal[0]), float(goal[1]))) < goal_radius)
+    home = parts[shapely.contains_xy(parts, float(start[0]), float(start[1]))] if len(parts) else parts
+    return home[0] if len(home) else None  # interiors are disjoint: at most one holds start
+
+
+def shortest_path_length(polys: list[np.ndarray], map_size: float, radius: float, start, goal,
+                         goal_radius: float, quad_segs: int = 8) -> float:
+    """The length of the shortest path of a disk of `radius` from `start` to within `goal_radius`
+    of `goal` among `polys`, float64, inf when `reachable` is False. A visibility graph on the
+    vertices of the free component that holds `start` (the free set as in `reachable`, its round
+    joins by `quad_segs` chords per quarter circle): a shortest path in a polygonal domain bends
+    only at its reflex vertices, and its last leg runs straight to the goal disk. O(n²) segment
+    tests for n vertices: meant for hand-built maps and samples, not for thousands of maps.
+
+    The chords make the grown obstacles at most radius·(1/cos(π/(2·quad_segs)) - 1) wider than
+    the exact offset (2 mm at 0.2 m and 8 segments), which lengthens a path round a corner by
+    less than that per corner."""
+    import shapely
+
+    home = _home_component(polys, map_size, radius, start, quad_segs)
+    g = np.asarray(goal, np.float64)
+    if home is None or shapely.distance(home, shapely.points(*g)) >= goal_radius:
+        return float("inf")
+    rings = [home.exterior] + list(home.interiors)
+    verts = np.concatenate([np.asarray(r.coords)[:-1] for r in rings])
+    pts = np.concatenate([np.asarray(start, np.float64)[None], verts])  # node 0 is the start
+    n = len(pts)
+    region = home.buffer(1e-9)  # a leg along the boundary counts as inside
+    shapely.prepare(region)
+    i, j = np.triu_indices(n, 1)
+    lines = shapely.linestrings(np.stack([pts[i], pts[j]], 1))
+    seen = shapely.covers(region, lines)
+    dist = np.full((n, n), np.inf)
+    d = np.linalg.norm(pts[i] - pts[j], axis=1)
+    dist[i[seen], j[seen]] = dist[j[seen], i[seen]] = d[seen]
+    # Last legs: straight from a node towards the goal, ending on the goal disk.
+    to_g = np.linalg.norm(pts - g, axis=1)
+    end = np.where(to_g[:, None] > goal_radius, g + (pts - g) * (goal_radius / np.maximum(to_g, 1e-12))[:, None], pts)
+    last = (to_g <= goal_radius) | shapely.covers(region, shapely.linestrings(np.stack([pts, end], 1)))
+    leg = np.where(last, np.maximum(to_g - goal_radius, 0.0), np.inf)
+    # Dijkstra from the start over the dense graph.
+    best, done = np.full(n, np.inf), np.zeros(n, bool)
+    best[0] = 0.0
+    for _ in range(n):
+        k = int(np.argmin(np.where(done, np.inf, best)))
+        if not np.isfinite(best[k]):
+            break
+        done[k] = True
+        best = np.minimum(best, best[k] + dist[k])
+    return float(np.min(best + leg))
