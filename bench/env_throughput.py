@@ -6,6 +6,7 @@
     python bench/env_throughput.py --chunks         # auto-reset chunk sizes at 1024 envs
     python bench/env_throughput.py --devices 2      # also the batch split over 2 host devices
     python bench/env_throughput.py --vector-width 512   # also vmap(step) compiled for 512-bit vectors
+    python bench/env_throughput.py --worlds v1 v2   # vmap(step) on training of each world, back to back
 
 Every rollout keeps what a consumer reads from a step, the observation, the reward and `done`
 (it sums them into its output), so XLA cannot delete the sensor or the reward as dead code. For
@@ -96,6 +97,33 @@ def make_resets(env: jaxnav.NavEnv, n: int):
     return jax.jit(lambda key, params: jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)[0].sum())
 
 
+def compare_worlds(args) -> int:
+    """`--worlds`: vmap(step) steps/s and resets/s on `training-<world>`, the worlds timed in turns
+    (one repeat each, round after round) so that a busy moment of the shared CPU hits all alike."""
+    envs = [1024] if args.envs == [1, 64, 1024, 4096] else args.envs
+    print(f"# jax {jax.__version__}, {os.cpu_count()} cpus, {platform.processor() or platform.machine()}; "
+          f"training of worlds {', '.join(args.worlds)}; medians of {args.repeats} turns of {args.steps} steps")
+    for n in envs:
+        progs = {}
+        for w in args.worlds:
+            env, params = jaxnav.make(f"training-{w}")
+            progs[w] = (make_rollout(env, env.step, n, args.steps), make_resets(env, n), params)
+        times = {w: ([], []) for w in args.worlds}
+        key = jax.random.PRNGKey(0)
+        for _ in range(args.repeats):
+            for w, (roll, resets, params) in progs.items():
+                times[w][0].append(median_time(roll, key, params, repeats=1))
+                times[w][1].append(median_time(resets, key, params, repeats=1))
+        base = None
+        for w in args.worlds:
+            sps = n * args.steps / float(np.median(times[w][0]))
+            rps = n / float(np.median(times[w][1]))
+            base = base or (sps, rps)
+            print(f"training-{w} {n:>5} envs: vmap(step) {sps:>10,.0f} steps/s ({sps / base[0]:.2f}x), "
+                  f"resets {rps:>9,.0f}/s ({rps / base[1]:.2f}x)", flush=True)
+    return 0
+
+
 def broadcast_cast_rays(origin, angles, segments, mask, max_range):
     """The plain way: every (beam, edge) pair as one broadcast (N, E) array, then a min. Only
     here to measure what `geometry.cast_rays`' loop over edges buys."""
@@ -168,7 +196,11 @@ def main() -> None:
     parser.add_argument("--devices", type=int, default=1, help="also time the batch split over this many host devices")
     parser.add_argument("--vector-width", type=int, default=0, help="also time vmap(step) compiled for this vector width "
                         "in bits (CPU: xla_cpu_prefer_vector_width; 512 on AVX-512 CPUs)")
+    parser.add_argument("--worlds", nargs="+", default=None, help="only compare vmap(step) and resets on `training` "
+                        "of these world versions at --envs (default 1024), timed in turns, with each one's ratio to the first")
     args = parser.parse_args()
+    if args.worlds:
+        return compare_worlds(args)
     if args.quick:
         args.envs, args.scenarios = [64, 1024], ["training"]
 

@@ -69,16 +69,16 @@ def test_clearance_against_float64():
 
 
 def test_free_nodes_are_clear_by_the_margin():
-    """Every free node is at least r + h/√2 from every edge and wall and outside every obstacle;
-    every node clear by a little more than that (and outside) is free."""
+    """Every free node is at least r + h/√2 from every edge and wall; every node clear by a little
+    more than that is free (inside an obstacle too: sealed off, see `free_words`)."""
     lv = level([u_trap(), rect(1, 1, 2, 2)] + wall(0.8)[:1], (8.0, 8.0), (1.0, 9.0))
     free = np.asarray(planning.free_nodes(lv, P))
     xy = np.asarray(planning.node_coords(P))
     pts = np.stack(np.meshgrid(xy, xy), -1).reshape(-1, 2)  # row i at y_i, column j at x_j
     c = np.asarray(planning.clearance(lv, P, jnp.asarray(pts))).reshape(free.shape)
     need = float(P.uav_radius) + H / math.sqrt(2)
-    assert np.all(c[free] > need)
-    assert np.all(free[c > need + 1e-3])
+    assert np.all(np.abs(c[free]) > need)
+    assert np.all(free[np.abs(c) > need + 1e-3])
 
 
 def test_empty_map_is_the_straight_line():
@@ -181,3 +181,30 @@ def test_vmap_equals_single():
     np.testing.assert_array_equal(np.asarray(batched), np.array(single, np.float32))
     reach = np.asarray(jax.jit(jax.vmap(lambda lv: planning.reachable(lv, params)))(lvs))
     np.testing.assert_array_equal(reach, np.isfinite(np.asarray(batched)))
+
+
+def naive_fill(free, seed):
+    """8-connected component by breadth-first search over unpacked nodes."""
+    n = free.shape[0]
+    out = seed & free
+    todo = list(zip(*np.nonzero(out)))
+    while todo:
+        i, j = todo.pop()
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                a, b = i + di, j + dj
+                if 0 <= a < n and 0 <= b < n and free[a, b] and not out[a, b]:
+                    out[a, b] = True
+                    todo.append((a, b))
+    return out
+
+
+def test_flood_fill_against_breadth_first_search():
+    rng = np.random.default_rng(5)
+    fill = jax.jit(planning.flood_fill)
+    for density in (0.3, 0.45, 0.55):
+        free = rng.random((planning.NODES, planning.NODES)) > density
+        seed = np.zeros_like(free)
+        seed[rng.integers(0, planning.NODES, 3), rng.integers(0, planning.NODES, 3)] = True
+        got = planning.unpack(fill(planning.pack(jnp.asarray(free)), planning.pack(jnp.asarray(seed))), planning.NODES)
+        np.testing.assert_array_equal(np.asarray(got), naive_fill(free, seed))

@@ -429,6 +429,8 @@ class NavEnv:
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
         obstacles = self._world.obstacles(k_obs, start, goal, params, self.max_obstacles,
                                           self.max_vertices, self.placement_tries)
+        # A world may choose start and goal (v2: joined inside the free region).
+        start, goal = obstacles.pop("start", start), obstacles.pop("goal", goal)
         return Level(start=start, goal=goal, yaw=yaw, noise_key=k_noise, **obstacles)
 
     def reset_to_level(self, level: Level, params: EnvParams | None = None) -> tuple[jax.Array, EnvState]:

@@ -9,7 +9,8 @@ and a path length is the length of a real path, never shorter than the shortest 
 **The lattice.** `nodes` × `nodes` points at the cell centres of a square raster over the map,
 node (i, j) at (x_j, y_i) = ((j + ½)h, (i + ½)h), h = L/nodes (10 cm on the 10 m map with `NODES`).
 A node is **free** when its exact distance to every static obstacle edge and to the walls exceeds
-`uav_radius + margin`, with `margin` = h/√2 by default, and it lies outside every obstacle. Then
+`uav_radius + margin`, with `margin` = h/√2 by default (nodes deep inside an obstacle are free
+too, but sealed off: see `free_words`). Then
 the segment between two free 8-neighbours is clear (each of its points lies within h/√2 of an end,
 and clearance is 1-Lipschitz), and so is a knight's move (2, 1) whose two middle nodes are also
 free (each of its points lies within 0.56h of one of its four nodes). So every lattice path is a
@@ -25,8 +26,7 @@ open 86.7% of the maps the exact check (`jaxnav.env.mapstats.reachable`) calls o
 `scripts/planning_check.py` counts it on thousands of maps, `results/planning_check.md`.
 
 **Cost.** The free raster is built row by row: each (row, edge) pair gives the interval of the
-row within reach of the edge (a capsule's cross-section) and the edge's crossing of the row (the
-even-odd interior test), written as bit masks of 32 columns per word. That is O(rows × edges)
+row within reach of the edge (a capsule's cross-section), written as bit masks of 32 columns per word. That is O(rows × edges)
 work instead of O(rows × columns × edges) for every node's distance to every edge. The flood fill
 then runs on the packed words (32 nodes per operation).
 
@@ -147,9 +147,14 @@ def _capsule_rows(p, q, y, R):
 
 
 def free_words(level, params, margin=None, nodes: int = NODES) -> jax.Array:
-    """The free lattice nodes, packed -> (nodes, W) uint32 (`pack`'s layout): outside every static
-    obstacle, and farther than `uav_radius + margin` from every static obstacle edge and from the
-    walls. `margin` defaults to h/√2, which makes every 8-neighbour move between free nodes clear."""
+    """The free lattice nodes, packed -> (nodes, W) uint32 (`pack`'s layout): farther than
+    `uav_radius + margin` from every static obstacle edge and from the walls. `margin` defaults
+    to h/√2, which makes every 8-neighbour move between free nodes clear.
+
+    Nodes deep inside an obstacle (farther than that from its boundary) count as free too: the
+    blocked band along the boundary seals them off, since a move between free nodes cannot cross
+    an edge, so no lattice path from a start outside the obstacles reaches them. Skipping the
+    interior test halves the work of a reset in world v2."""
     h = spacing(params, nodes)
     margin = h / math.sqrt(2.0) if margin is None else margin
     R = params.uav_radius + margin + EPS
@@ -162,19 +167,9 @@ def free_words(level, params, margin=None, nodes: int = NODES) -> jax.Array:
     big = jnp.float32(4 * nodes)
     j_lo = jnp.ceil(jnp.clip(col(lo), -big, big)).astype(jnp.int32)
     j_hi = jnp.floor(jnp.clip(col(hi), -big, big)).astype(jnp.int32)
+    j_hi = jnp.where(static[:, None, None], j_hi, -1)  # no columns for an empty slot or a moving obstacle
     near = _span_mask(j_lo, j_hi, nodes)  # (M, V, rows, W)
-    # Even-odd interior: a node is inside when an odd number of edges cross its row to its right,
-    # the test of geometry.polygon_clearance.
-    vy, ny = verts[..., 1:2], nxt[..., 1:2]
-    straddles = (vy > y) != (ny > y)
-    x_at = verts[..., 0:1] + (y - vy) * (nxt[..., 0:1] - verts[..., 0:1]) / jnp.where(straddles, ny - vy, 1.0)
-    # nodes with x_j < x_at: j <= ceil(col(x_at)) - 1
-    j_at = jnp.ceil(jnp.clip(col(x_at), -big, big)).astype(jnp.int32) - 1
-    left = jnp.where(straddles[..., None], _span_mask(jnp.zeros_like(j_at), j_at, nodes), jnp.uint32(0))
-    inside = jax.lax.reduce(left, jnp.uint32(0), jax.lax.bitwise_xor, (1,))  # (M, rows, W)
-    blocked = jax.lax.reduce(near, jnp.uint32(0), jax.lax.bitwise_or, (1,)) | inside
-    blocked = jax.lax.reduce(jnp.where(static[:, None, None], blocked, jnp.uint32(0)), jnp.uint32(0),
-                             jax.lax.bitwise_or, (0,))  # (rows, W)
+    blocked = jax.lax.reduce(near, jnp.uint32(0), jax.lax.bitwise_or, (0, 1))  # (rows, W)
     # Walls: columns and rows whose coordinate is within R of an edge of the map.
     L = params.map_size
     ok = (y > R) & (y < L - R)
@@ -188,13 +183,15 @@ def free_nodes(level, params, margin=None, nodes: int = NODES) -> jax.Array:
     return unpack(free_words(level, params, margin, nodes), nodes)
 
 
-def _start_join(level, params, margin, nodes: int) -> jax.Array:
-    """The nodes the start joins the lattice at -> (nodes, nodes) bool (before the free test)."""
+def _start_join(level, params, margin, nodes: int, start=None) -> jax.Array:
+    """The nodes a start (default `level.start`) joins the lattice at -> (nodes, nodes) bool
+    (before the free test)."""
     h = spacing(params, nodes)
     margin = h / math.sqrt(2.0) if margin is None else margin
-    c_s = clearance(level, params, level.start[None])[0]
+    start = level.start if start is None else start
+    c_s = clearance(level, params, start[None])[0]
     xy = node_coords(params, nodes)
-    d = jnp.sqrt((xy[None, :] - level.start[0]) ** 2 + (xy[:, None] - level.start[1]) ** 2)
+    d = jnp.sqrt((xy[None, :] - start[0]) ** 2 + (xy[:, None] - start[1]) ** 2)
     return d < c_s + margin - params.uav_radius - EPS
 
 
@@ -213,9 +210,43 @@ def _dilate(x: jax.Array) -> jax.Array:
     return row | jnp.pad(row[:-1], ((1, 0), (0, 0))) | jnp.pad(row[1:], ((0, 1), (0, 0)))
 
 
-def flood_fill(free: jax.Array, seed: jax.Array, stop: jax.Array | None = None, steps_per_check: int = 4):
+def _bit_reverse(x: jax.Array) -> jax.Array:
+    """Each uint32 word's bits in reverse order."""
+    for k, m in ((1, 0x55555555), (2, 0x33333333), (4, 0x0F0F0F0F), (8, 0x00FF00FF)):
+        m = jnp.uint32(m)
+        x = ((x >> k) & m) | ((x & m) << k)
+    return (x >> 16) | (x << 16)
+
+
+def _runs_up(s: jax.Array, f: jax.Array) -> jax.Array:
+    """Within each word, the bits of `f` in a run of ones of `f` at or above a bit of `s` (s ⊆ f):
+    adding s to f carries through the run above each seed, flipping it."""
+    return f & (((f + s) ^ f) | s)
+
+
+def _fill_rows(x: jax.Array, free: jax.Array) -> jax.Array:
+    """Grow x (rows, W) along the runs of `free` within each row's words, both ways."""
+    x = _runs_up(x, free)
+    return _bit_reverse(_runs_up(_bit_reverse(x), _bit_reverse(free)))
+
+
+def _fill_columns(x: jax.Array, free: jax.Array) -> jax.Array:
+    """Grow x (rows, W) along the vertical runs of `free`, both ways: the recurrence
+    r_i = (r_{i-1} & free_i) | x_i is an associative scan over rows."""
+    def op(a, b):  # (A, B) then (A', B'): r -> (r & A & A') | (B & A') | B'
+        return a[0] & b[0], (a[1] & b[0]) | b[1]
+
+    up = jax.lax.associative_scan(op, (free, x))[1]
+    return jax.lax.associative_scan(op, (free, up), reverse=True)[1]
+
+
+def flood_fill(free: jax.Array, seed: jax.Array, stop: jax.Array | None = None):
     """The free nodes 8-connected to `seed` -> packed (rows, W). free, seed, stop: packed (rows, W);
-    with `stop`, the fill may end as soon as it meets a node of `stop` (then it is partial)."""
+    with `stop`, the fill may end as soon as it meets a node of `stop` (then it is partial).
+
+    Each round grows the set by one 8-neighbour step, then along whole vertical runs of free
+    nodes (a scan over rows) and whole horizontal runs within each word (carry tricks), so the
+    rounds needed grow with the number of turns of the way, not its length in nodes."""
     stop = jnp.zeros_like(free) if stop is None else stop
 
     def cond(c):
@@ -224,12 +255,28 @@ def flood_fill(free: jax.Array, seed: jax.Array, stop: jax.Array | None = None, 
 
     def body(c):
         x, _ = c
-        y = x
-        for _ in range(steps_per_check):
-            y = _dilate(y) & free
+        y = _fill_rows(_fill_columns(_dilate(x) & free, free), free)
         return y, jnp.any(y != x)
 
     return jax.lax.while_loop(cond, body, (seed & free, jnp.bool_(True)))[0]
+
+
+def start_regions(level, params, starts: jax.Array, nodes: int = NODES) -> jax.Array:
+    """For each of the points `starts` (S, 2), the free nodes 8-connected to its joining nodes,
+    packed -> (S, nodes, W): every node of it is the end of a real path of the disk from there.
+    The free raster is built once for all of them."""
+    free = free_words(level, params, None, nodes)
+    seeds = jax.vmap(lambda p: pack(_start_join(level, params, None, nodes, p)))(starts)
+    return jax.vmap(flood_fill, in_axes=(None, 0))(free, seeds)
+
+
+def node_reached(region: jax.Array, points: jax.Array, params, nodes: int = NODES) -> jax.Array:
+    """Whether the node nearest each point (P, 2) is in `region` (packed) -> (P,) bool. The nearest
+    node lies within h/√2 of the point, so for a goal a reached nearest node proves the goal disk
+    reachable when h/√2 <= goal_radius."""
+    ij = jnp.clip(jnp.floor(points / spacing(params, nodes)).astype(jnp.int32), 0, nodes - 1)
+    word = region[ij[:, 1], ij[:, 0] // 32]
+    return ((word >> (ij[:, 0] % 32).astype(jnp.uint32)) & 1).astype(bool)
 
 
 def reachable(level, params, nodes: int = NODES) -> jax.Array:

@@ -14,6 +14,11 @@ environment.
   the map, the mean covered fraction (union inside the map) is ρ (a calibrated area scale per
   scenario), and the polygons are strongly non-convex (more vertices, spikier radii, a lower
   radius floor), fixed from geometry alone before any training (`scripts/world_stats.py`).
+* **v2**, v1 conditioned on a solvable map: v1's obstacles exactly (shapes, counts, areas,
+  placement clear of v1's start and goal draws), then a start and goal joined inside the free
+  region of the conservative lattice of `jaxnav.env.planning` (`V2_NODES`), so every map is
+  solvable among its static obstacles (`obstacles_v2`). The world returns "start" and "goal" with
+  the obstacles, which the environment uses in place of its own draw.
 
 Every function works on one map and is `vmap`-ed by the caller. M = max obstacles, V = max vertices,
 K = placement tries (static sizes of `NavEnv`).
@@ -21,12 +26,12 @@ K = placement tries (static sizes of `NavEnv`).
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxnav.env import geometry
+from jaxnav.env import geometry, planning
 from jaxnav._jaxutil import threefry
 
 
@@ -101,6 +106,71 @@ def obstacles_v1(key, start, goal, params, M: int, V: int, K: int) -> dict[str, 
     return _finish(k_vel, ok, cands, shapes, num_vertices, params, M)
 
 
+GOAL_TRIES = 32  # goal candidates per v2 map (16: 10.8% of static3 maps fall back, 64: 7.5%; 2,000 maps)
+V2_NODES = 64  # lattice nodes per axis of v2's solvability test (h = 15.6 cm on the 10 m map)
+
+
+class _Draft(NamedTuple):
+    """The fields of a level that `jaxnav.env.planning` reads (the env's `Level` imports us)."""
+
+    start: jax.Array
+    goal: jax.Array
+    centres: jax.Array
+    shapes: jax.Array
+    active: jax.Array
+    dynamic: jax.Array
+
+
+def obstacles_v2(key, start, goal, params, M: int, V: int, K: int) -> dict[str, jax.Array]:
+    """World v2: v1's obstacles (placed clear of v1's start and goal draws, s0 and g0), then the
+    first start of (s0, g0) whose free region on the lattice holds a goal candidate, and the first
+    such candidate -> the obstacle fields of `EnvState`, "start" and "goal" (2,).
+
+    A candidate is `min_start_goal_dist` from the start, `clearance` from every obstacle, and its
+    nearest lattice node is in the start's region; the candidates are g0 (for s0) and
+    `GOAL_TRIES - 1` uniform draws in the spawn square. Trying g0 as a second start rescues most
+    maps whose s0 sits in a pocket without moving any obstacle. If neither start has a candidate,
+    the goal is a node of the first start's region in the spawn square that has nodes
+    `min_start_goal_dist` from it, drawn uniformly among those (a free node is more than
+    uav_radius + h/√2 = 0.31 m from every static obstacle); if neither has, the start is s0 and
+    the goal the farthest node of its region (the minimum distance then fails); if the region has no node in the spawn square (s0 boxed in within a
+    node of itself), the obstacles are dropped and g0 kept."""
+    obs = obstacles_v1(key, start, goal, params, M, V, K)
+    draft = _Draft(start, goal, obs["centres"], obs["shapes"], obs["active"], obs["dynamic"])
+    starts = jnp.stack([start, goal])
+    regions = planning.start_regions(draft, params, starts, V2_NODES)  # (2, nodes, W)
+    lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
+    more = jax.random.uniform(jax.random.fold_in(key, 2), (GOAL_TRIES - 1, 2), minval=lo, maxval=hi)
+    cands = jnp.concatenate([goal[None], more])  # (G, 2); g0 is no goal for itself: too near
+    rel = cands[None] - obs["centres"][:, None]  # (M, G, 2): candidates in each obstacle's frame
+    dist, inside = jax.vmap(geometry.polygon_clearance)(rel, obs["shapes"])
+    clear = jnp.all(~obs["active"][:, None] | ((dist >= params.clearance) & ~inside), axis=0)
+    far = jnp.linalg.norm(cands[None] - starts[:, None], axis=-1) >= params.min_start_goal_dist  # (2, G)
+    reached = jax.vmap(lambda r: planning.node_reached(r, cands, params, V2_NODES))(regions)
+    ok = clear & far & reached  # (2, G)
+    has = jnp.any(ok, axis=1)
+    which = jnp.argmax(has)  # 0 unless only g0 as start works
+    xy = planning.node_coords(params, V2_NODES)
+    nodes = jnp.stack(jnp.broadcast_arrays(xy[None, :], xy[:, None]), -1).reshape(-1, 2)  # row-major (i, j)
+    inside = jnp.all((nodes >= lo) & (nodes <= hi), axis=-1)  # a goal stays in the spawn square (its space)
+    home = planning.unpack(regions, V2_NODES).reshape(2, -1) & inside  # (2, nodes²)
+    d2 = jnp.sum((nodes[None] - starts[:, None]) ** 2, axis=-1)
+    # No candidate: a node of a start's region drawn uniformly among those far enough from it.
+    count = jnp.cumsum(home & (d2 >= params.min_start_goal_dist**2), axis=1)  # (2, nodes²)
+    has_node = count[:, -1] > 0
+    node_of = jnp.argmax(has_node)
+    pick = jnp.floor(jax.random.uniform(jax.random.fold_in(key, 3)) * count[node_of, -1]).astype(count.dtype)
+    drawn = nodes[jnp.argmax(count[node_of] > pick)]
+    farthest = nodes[jnp.argmax(jnp.where(home[0], d2[0], -1.0))]
+    any_home = jnp.any(home[0])
+    found = jnp.any(has)
+    new_start = jnp.where(found, starts[which], jnp.where(jnp.any(has_node), starts[node_of], start))
+    fallback = jnp.where(jnp.any(has_node), drawn, jnp.where(any_home, farthest, goal))
+    new_goal = jnp.where(found, cands[jnp.argmax(ok[which])], fallback)
+    active = obs["active"] & (found | any_home)
+    return {**obs, "active": active, "dynamic": obs["dynamic"] & active, "start": new_start, "goal": new_goal}
+
+
 @dataclasses.dataclass(frozen=True)
 class World:
     """A world version: its obstacle rule, the vertex cap it needs, the `EnvParams` values in
@@ -123,5 +193,6 @@ V1_AREA_SCALE = {"static1": 1.196, "training": 1.284, "static2": 1.392, "static3
 WORLDS: dict[str, World] = {
     "v0": World("v0", obstacles_v0, 10, {}, {}),
     "v1": World("v1", obstacles_v1, 16, V1_PARAMS, V1_AREA_SCALE),
+    "v2": World("v2", obstacles_v2, 16, V1_PARAMS, V1_AREA_SCALE),
 }
 LATEST = "v1"
