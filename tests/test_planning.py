@@ -161,8 +161,9 @@ def sample(name, n, seed):
 @pytest.mark.parametrize("name", ["training-v1", "static3-v1"])
 def test_never_open_when_exact_closed(name):
     """On random maps the lattice never calls open a map the exact check calls closed, and it
-    calls open most of those the exact check calls open: 87% on training-v1 at NODES (the full
-    count: scripts/planning_check.py); the floor here is looser, for a sample of 120 maps."""
+    calls open most of those the exact check calls open: 79% of training-v1's and 72% of
+    static3-v1's at NODES on 1,000 maps (scripts/planning_check.py); 86% and 77% on this fixed
+    sample of 120, against the floor of 75%."""
     pytest.importorskip("shapely")
     env, params, lvs = sample(name, 120, 7)
     got = np.asarray(jax.jit(jax.vmap(lambda lv: planning.reachable(lv, params)))(lvs))

@@ -20,10 +20,12 @@ clearance (the same Lipschitz argument on the joining segment).
 
 **Over-closing.** A gap is passed on the lattice only when it is wider than about the disk's
 diameter plus 2h/√2 (14 cm with `NODES`), so a map whose only way runs through a gap barely wider
-than the disk is called closed. v1's maps often are: on 400 `training-v1` maps the lattice calls
-open 86.7% of the maps the exact check (`jaxnav.env.mapstats.reachable`) calls open at 100 nodes,
-90.3% at 128 and 92.5% at 256, and most of the maps it misses close when the disk grows by 2-5 cm.
-`scripts/planning_check.py` counts it on thousands of maps, `results/planning_check.md`.
+than the disk is called closed. v1's maps often are. Of the maps the exact check
+(`jaxnav.env.mapstats.reachable`) calls open, the lattice calls open 96-100% on every v0 scenario
+but only 72% (static3) to 98% (dynamic) on v1's at 100 nodes, 64-96% at 64 (1,000 maps each,
+`python scripts/planning_check.py`, `results/planning_check.md`); on 400 other `training-v1` maps
+it was 86.7% at 100 nodes, 90.3% at 128 and 92.5% at 256, and most of the maps it missed close
+when the disk grows by 2-5 cm. It never called a closed map open.
 
 **Cost.** The free raster is built row by row: each (row, edge) pair gives the interval of the
 row within reach of the edge (a capsule's cross-section), written as bit masks of 32 columns per word. That is O(rows × edges)
