@@ -38,8 +38,12 @@ def __getattr__(name: str):
 
 
 def _register_with_gymnax() -> None:
+    import sys
     import warnings
 
+    own = sys.modules.get("jaxnav.env.gymnax_env")
+    if own is not None and not hasattr(own, "register_all"):
+        return  # gymnax_env's own `import gymnax` got us here; it registers once it is loaded
     try:
         from jaxnav.env import gymnax_env
 

@@ -108,6 +108,12 @@ def test_import_jaxnav_leaves_gymnax_alone_until_it_is_imported():
                    "print(env.name, params.max_steps_in_episode)") == "JaxNav-training-v1 300"
 
 
+def test_importing_the_gymnax_module_first_registers_without_a_warning():
+    assert _python("import warnings; warnings.simplefilter('error')\n"
+                   "import jaxnav.env.gymnax_env, gymnax\n"
+                   "print(gymnax.make('JaxNav-static3-v1')[0].name)") == "JaxNav-static3-v1"
+
+
 def test_jaxnav_imports_and_runs_without_gymnax():
     assert _python("import sys; sys.modules['gymnax'] = None\n"  # `import gymnax` now raises ImportError
                    "import jaxnav\n"

@@ -88,3 +88,20 @@ def test_flat_names_of_before_the_split_are_the_same_modules(old, new):
     assert importlib.import_module("jaxnav.agents.common") is importlib.import_module("jaxnav.rl.agents.common")
     exec(f"from jaxnav import {old} as flat", scope := {})
     assert scope["flat"] is module
+
+
+def test_importing_any_module_or_the_command_lines_starts_no_xla_backend():
+    # train.py sets the host device count and jax.distributed.initialize must come before the
+    # backend starts: a jnp constant at module level anywhere in the package breaks both.
+    import subprocess
+    import sys
+
+    # gymnax_env is left out: `import gymnax` itself starts the backend.
+    names = [n for n in sorted(_modules()) if n != "jaxnav.env.gymnax_env"] + ["train", "eval"]
+    probe = ("import importlib, jax._src.xla_bridge as xb\n"
+             f"for n in {names!r}:\n"
+             "    importlib.import_module(n)\n"
+             "    assert not xb.backends_are_initialized(), n\n")
+    root = os.path.dirname(ROOT)
+    done = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]

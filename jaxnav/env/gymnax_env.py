@@ -146,4 +146,6 @@ def register_all() -> list[str]:
     return ids
 
 
+register_all()  # `import jaxnav.env.gymnax_env` first: the hook in jaxnav/__init__ found it half-loaded
+
 __all__ = ["GymnaxNavEnv", "gymnax_id", "register_all"]

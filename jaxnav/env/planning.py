@@ -45,12 +45,13 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxnav.env import geometry
 
 NODES = 100  # lattice nodes per axis: h = 10 cm on the 10 m map
 EPS = 1e-4  # m added to every clearance threshold, so float32 rounding cannot open a closed gap
-_FULL = jnp.uint32(0xFFFFFFFF)
+_FULL = np.uint32(0xFFFFFFFF)  # numpy, not jnp: a jnp constant here would start the XLA backend at import
 
 
 def spacing(params, nodes: int = NODES):
