@@ -211,3 +211,66 @@ def test_one_compiled_evaluation_serves_every_configuration_of_a_sweep():
     assert ev._evaluate._cache_size() == compiled  # no new program for other learning rates or noise
     for name in first:
         np.testing.assert_array_equal(first[name], other[name])
+
+
+# ---------------------------------------------------------------- solvable, SPL, the reference row
+
+PLANS = {"solvable": np.array([True, True, False, True]), "shortest": np.array([4.0, 5.0, np.inf, 2.0])}
+
+
+def synthetic(goal, path):
+    goal = np.asarray(goal, bool)
+    collision = np.zeros_like(goal)
+    return {"goal": goal, "collision": collision, "timeout": ~goal, "length": np.full(goal.shape, 10),
+            "path_length": np.asarray(path, float), "return": np.zeros(goal.shape)}
+
+
+def test_spl_and_the_solvable_only_goal_rate_by_hand():
+    # Two seeds on four episodes; episode 2 is not solvable (ℓ̂ = inf), so it counts for neither.
+    per_ep = synthetic([[1, 0, 1, 1], [0, 1, 0, 0]], [[5.0, 3.0, 6.0, 1.5], [2.0, 10.0, 1.0, 1.0]])
+    m = evaluation.seed_metrics(per_ep, 0.3, PLANS)
+    # seed 0: 4/max(5, 4) + 0 + 2/max(1.5, 2) over 3 solvable episodes; seed 1: 5/max(10, 5) over 3
+    np.testing.assert_allclose(m["spl"], [(0.8 + 0.0 + 1.0) / 3, 0.5 / 3])
+    np.testing.assert_allclose(m["goal_rate_solvable"], [2 / 3, 1 / 3])
+    np.testing.assert_allclose(m["goal_rate_unsolvable"], [1.0, 0.0])
+    np.testing.assert_allclose(m["goal_rate"], [0.75, 0.25])  # the old metrics do not move
+    assert set(evaluation.seed_metrics(per_ep, 0.3)) == set(evaluation.METRICS)  # without plans: as before
+    closed = {"solvable": np.zeros(4, bool), "shortest": np.full(4, np.inf)}
+    assert np.isnan(evaluation.seed_metrics(per_ep, 0.3, closed)["spl"]).all()
+    share = evaluation.solvable_share(PLANS)
+    assert share["mean"] == 0.75 and share["solvable"] == 3 and share["n"] == 4
+
+
+def test_wilson_intervals_and_the_single_run_summary():
+    np.testing.assert_allclose(evaluation.wilson(16, 20), (0.5840, 0.9193), atol=1e-4)  # textbook values
+    np.testing.assert_allclose(evaluation.wilson(0, 20), (0.0, 3.8415 / 23.8415), atol=1e-4)
+    assert evaluation.wilson(20, 20)[1] == 1.0 and all(math.isnan(x) for x in evaluation.wilson(0, 0))
+    one = jax.tree.map(lambda x: x[0], synthetic([[1, 0, 1, 1]], [[5.0, 3.0, 6.0, 1.5]]))
+    s = evaluation.episode_summary(one, 0.3, PLANS)
+    assert s["goal_rate"]["n"] == 4 and s["goal_rate_solvable"]["n"] == 3 and s["spl"]["n"] == 3
+    np.testing.assert_allclose([s["goal_rate_solvable"]["low"], s["goal_rate_solvable"]["high"]], evaluation.wilson(2, 3))
+    np.testing.assert_allclose(s["spl"]["mean"], 0.6)
+    half = evaluation.Z95 * np.std([0.8, 0.0, 1.0], ddof=1) / math.sqrt(3)
+    np.testing.assert_allclose([s["spl"]["low"], s["spl"]["high"]], [0.6 - half, 0.6 + half])
+
+
+def test_level_planning_on_maps_with_a_known_answer():
+    from jaxnav.env import levels
+
+    env = jaxnav.NavEnv(world="v1")
+    box = [np.array([[6.5, 5.5], [9.5, 5.5], [9.5, 5.7], [6.5, 5.7]]), np.array([[6.5, 8.3], [9.5, 8.3], [9.5, 8.5], [6.5, 8.5]]),
+           np.array([[6.5, 5.5], [6.7, 5.5], [6.7, 8.5], [6.5, 8.5]]), np.array([[9.3, 5.5], [9.5, 5.5], [9.5, 8.5], [9.3, 8.5]])]
+    lvs = [levels.from_polygons(polys, (1.5, 2.0), (8.0, 7.0), env.max_obstacles, env.max_vertices) for polys in ([], box)]
+    got = evaluation.level_planning(env.default_params, jax.tree.map(lambda *x: jnp.stack(x), *lvs))
+    np.testing.assert_array_equal(got["solvable"], [True, False])
+    straight = math.hypot(6.5, 5.0) - 0.5  # to the goal disk
+    assert straight <= got["shortest"][0] <= 1.03 * straight + 0.2 and got["shortest"][1] == np.inf
+
+
+@pytest.mark.slow
+def test_level_planning_in_vmapped_batches_equals_one_level_at_a_time():
+    env, params = jaxnav.make("static3-v1")
+    lv = evaluation.episode_levels(env, params, evaluation.episode_keys(2, 5))
+    one, batched = evaluation.level_planning(params, lv), evaluation.level_planning(params, lv, batch=2)  # padded tail
+    for name in one:
+        np.testing.assert_array_equal(batched[name], one[name], err_msg=name)
