@@ -10,7 +10,8 @@ seed and i alone, so every algorithm and every training seed meets the same epis
 Whether each episode could be won at all is a property of its level, computed once per level off
 the step path (`level_planning`: `planning.reachable` and `planning.shortest_path_length`); with
 it, `seed_metrics` adds SPL and the goal rates among the episodes called solvable and the others
-(`PLANNING_METRICS`); `episode_summary` gives one set of episodes' rates with Wilson intervals.
+(`PLANNING_METRICS`). `evaluate_reference` flies the map-aware reference (`jaxnav.env.reference`)
+on the same episodes; `episode_summary` gives its rates with Wilson intervals.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from jax.sharding import PartitionSpec
 import numpy as np
 from flax import serialization
 
-from jaxnav.env import planning, scenarios
+from jaxnav.env import planning, reference, scenarios
 from jaxnav.rl import agents, distributed, tao
 from jaxnav.env.navenv import EnvParams, NavEnv
 from jaxnav.env.levels import Level, num_levels
@@ -196,6 +197,7 @@ def _level_figures(level, params):
 
 
 _level_figures_jit = jax.jit(_level_figures)
+_reference_plan_jit = jax.jit(reference.plan)
 
 
 def map_levels(fn, levels: Level, params: EnvParams, batch: int = 1):
@@ -233,6 +235,67 @@ def solvable_share(plans: dict) -> dict:
     k, n = int(solvable.sum()), int(solvable.size)
     low, high = wilson(k, n)
     return {"mean": k / n if n else math.nan, "low": low, "high": high, "solvable": k, "n": n}
+
+
+def reference_plans(params: EnvParams, levels: Level, batch: int = 1) -> reference.Plan:
+    """`reference.plan` of every level (E,) -> a stack of plans (NumPy leaves); see `map_levels`."""
+    return map_levels(_reference_plan_jit, levels, params, batch)
+
+
+def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: Level | None = None,
+                       slots: int = 500, plans: reference.Plan | None = None) -> dict:
+    """The map-aware reference (`jaxnav.env.reference`) on the episodes of `keys` (E, 2) ->
+    per-episode metrics, arrays (E,) (as `stream_episodes`), plus `margin` and `start_cost` of its
+    plans. The same episodes as `evaluate`'s, key for key: level i (default `episode_levels` of
+    the keys) and the step keys of key i (dynamic obstacles). Not a learned policy and no seeds."""
+    if levels is None:
+        levels = episode_levels(env, params, keys)
+    elif num_levels(levels) != keys.shape[0]:
+        raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
+    plans = reference_plans(params, levels) if plans is None else plans
+    out = _stream_reference(env, params, keys, levels, jax.tree.map(jnp.asarray, plans), min(slots, keys.shape[0]))
+    out = {k: np.asarray(v) for k, v in out.items()}
+    out.update(margin=np.asarray(plans.margin), start_cost=np.asarray(plans.start_cost))
+    return out
+
+
+@functools.partial(jax.jit, static_argnames=("env", "slots"))
+def _stream_reference(env, params, keys, levels, plans, slots):
+    """`stream_episodes` for the reference: `slots` episodes at a time, a slot taking the next
+    episode as soon as its own ends; each slot reads its level's plan by index."""
+    E, S = keys.shape[0], slots
+    split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
+    starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params)[1], levels, batch_size=S)
+
+    def start(idx):
+        i = jnp.minimum(idx, E - 1)
+        return dict(state=jax.tree.map(lambda a: a[i], starts), key=split[i, 1], idx=idx,
+                    length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
+
+    out = dict(goal=jnp.zeros(E + 1, bool), collision=jnp.zeros(E + 1, bool),
+               length=jnp.zeros(E + 1, jnp.int32), path_length=jnp.zeros(E + 1), ret=jnp.zeros(E + 1))
+    act = jax.vmap(lambda state, i: reference.act(plans, state, params, index=i))
+
+    def step(carry):
+        slot, out, next_idx = carry
+        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])
+        action = act(slot["state"], jnp.minimum(slot["idx"], E - 1))
+        _, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(chain[:, 2], slot["state"], action, params)
+        length, ret = slot["length"] + 1, slot["ret"] + reward
+        path = slot["path"] + jnp.linalg.norm(new.pos - slot["state"].pos, axis=-1)
+        ended = done & (slot["idx"] < E)
+        dest = jnp.where(ended, slot["idx"], E)
+        out = dict(goal=out["goal"].at[dest].set(info["goal"]), collision=out["collision"].at[dest].set(info["collision"]),
+                   length=out["length"].at[dest].set(length), path_length=out["path_length"].at[dest].set(path),
+                   ret=out["ret"].at[dest].set(ret))
+        idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
+        going = dict(state=new, key=chain[:, 0], idx=idx, length=length, ret=ret, path=path)
+        pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
+        return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
+
+    carry = (start(jnp.arange(S)), out, jnp.int32(S))
+    _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["idx"] < E), step, carry)
+    return _outcomes(*(out[k][:E] for k in ("goal", "collision", "length", "path_length", "ret")))
 
 
 # ---------------------------------------------------------------- trained policies
