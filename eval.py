@@ -2,6 +2,10 @@
 
 Every algorithm and seed meets the same episodes (keys from --seed alone). Writes
 OUT/eval.json and OUT/eval.csv (per seed and across seeds) and prints a table like the paper's.
+Each level is first planned on its static obstacles (jaxnav.env.planning): whether it is solvable
+(conservative: a level called closed may be open), its shortest path ℓ̂, hence SPL and the goal
+rate among the solvable episodes. A map-aware reference (jaxnav.env.reference: not learned, no
+sensor, blind to moving obstacles) flies the same episodes as its own row (--no-reference: not).
 `--levels FILE ...` evaluates on the maps of level files (scripts/save_levels.py, results/levels/)
 instead, each file's scenario, with the per-step noise of --seed: a file saved with the same seed
 gives the numbers of the seeded run.
@@ -16,14 +20,24 @@ import sys
 import time
 
 import jax
+import numpy as np
 
 import jaxnav
-from jaxnav.env import levels, scenarios
+from jaxnav.env import levels, planning, reference, scenarios
 from jaxnav.rl import agents, distributed, evaluation, training
 
 training.use_every_core()  # before any jax computation
 
 DEFAULT_POLICIES = os.path.join("results", "policies")
+TABLE_PLANNING = ("spl", "goal_rate_solvable")  # printed; eval.json also has goal_rate_unsolvable
+REFERENCE_ALGO = "reference"  # its `algo` in eval.csv
+REFERENCE_LABEL = reference.NAME  # its row in the printed table
+
+
+def share_note() -> str:
+    return ("planning.reachable on the level's static obstacles, conservative (True proves a level "
+            "solvable; one called closed may be open): SPL and goal_rate_solvable are over the episodes "
+            "called solvable")
 
 
 def find_policies(root: str, algos: list[str]) -> dict[str, str]:
@@ -102,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
     p.add_argument("--out", default=os.path.join("results", "eval"), help="output folder")
     p.add_argument("--latency", action="store_true", help="also time one action, batch 1 and batch 1024")
+    p.add_argument("--reference", action=argparse.BooleanOptionalAction, default=True,
+                   help=f"also fly the map-aware reference on the same episodes: the row '{reference.NAME}'")
     distributed.add_arguments(p)
     args = p.parse_args(argv)
     try:
@@ -147,35 +163,78 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return distributed.exit_code(2)
 
-    report = {"episodes": args.episodes, "seed": args.seed, "policies": found, "results": {}}
+    report = {"episodes": args.episodes, "seed": args.seed, "policies": found, "results": {}, "planning": {}}
+    if args.reference:
+        report["reference"] = {}
     if level_sets:
         report["levels"] = {name: path for name, (path, _) in level_sets.items()}
     rows = []
     for algo, (_, _, meta) in loaded.items():
         print(f"{algo}: trained on world {evaluation.policy_world(meta)}; evaluated on {', '.join(targets[algo])}")
-    width = max(8, *(len(a) for a in loaded))
+    width = max(8, len(REFERENCE_LABEL) if args.reference else 0, *(len(a) for a in loaded))
     swept = any(" " in a for a in loaded)
-    print(f"{'env':>12} {'algo':>{width}} {'seeds':>5} " + " ".join(f"{m:>18}" for m in evaluation.METRICS))
+    columns = evaluation.METRICS + TABLE_PLANNING
+    print(f"{'env':>12} {'algo':>{width}} {'seeds':>5} " + " ".join(f"{m:>18}" for m in columns) + f" {'solvable':>18}")
     for name in dict.fromkeys(n for names in targets.values() for n in names):
         env, env_params = jaxnav.make(name)
         lv = level_sets[name][1] if name in level_sets else None
         keys = evaluation.episode_keys(args.seed, args.episodes if lv is None else levels.num_levels(lv))
+        if lv is None:  # the levels evaluate() would draw from the keys: the same program, the same bits
+            lv = evaluation.episode_levels(env, env_params, keys)
+        t0 = time.time()
+        plans = evaluation.level_planning(env_params, lv)
+        share = evaluation.solvable_share(plans)
+        finite = plans["shortest"][plans["solvable"]]
+        report["planning"][name] = {
+            "solvable_share": share, "seconds": time.time() - t0,
+            "shortest_path_median": float(np.median(finite)) if finite.size else None,
+            "method": "jaxnav.env.planning.reachable and shortest_path_length on the static obstacles "
+                      f"({planning.NODES}-node lattice; conservative)"}
+        solvable_cell = f"{share['mean']:.3f} [{share['low']:.3f},{share['high']:.3f}]"
+        print(f"{name:>12} planned {share['n']} levels in {report['planning'][name]['seconds']:.0f} s: "
+              f"{share['solvable']} solvable", flush=True)
         for algo, (hp, params, meta) in loaded.items():
             if name not in targets[algo]:
                 continue
             t0 = time.time()
             per_episode = evaluation.evaluate(env, env_params, hp, params, keys, levels=lv)
-            per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
-            summary = {m: evaluation.across_seeds(per_seed[m]) for m in evaluation.METRICS}
+            per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt), plans)
+            metrics = evaluation.METRICS + evaluation.PLANNING_METRICS
+            summary = {m: evaluation.across_seeds(per_seed[m]) for m in metrics}
             report["results"].setdefault(name, {})[algo] = {
-                "per_seed": {m: per_seed[m].tolist() for m in evaluation.METRICS},
+                "per_seed": {m: per_seed[m].tolist() for m in metrics},
                 "summary": summary, "seconds": time.time() - t0}
             for s in range(len(per_seed["goal_rate"])):
                 config = {"config": algo.partition(" ")[2]} if swept else {}
                 rows.append({"env": name, "algo": algorithm_of(algo), **config, "seed": s,
-                             **{m: float(per_seed[m][s]) for m in evaluation.METRICS}})
-            cells = " ".join(f"{summary[m]['mean']:>9.3f} ±{summary[m]['ci95']:>7.3f}" for m in evaluation.METRICS)
-            print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells}", flush=True)
+                             **{m: float(per_seed[m][s]) for m in metrics}, "solvable_share": share["mean"]})
+            cells = " ".join(f"{summary[m]['mean']:>9.3f} ±{summary[m]['ci95']:>7.3f}" for m in columns)
+            print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells} {solvable_cell:>18}", flush=True)
+        if args.reference:
+            t0 = time.time()
+            ref = evaluation.evaluate_reference(env, env_params, keys, levels=lv)
+            summary = evaluation.episode_summary(ref, float(env_params.dt), plans)
+            blind = int(env_params.num_dynamic) > 0
+            report["reference"][name] = {
+                "name": reference.NAME, "summary": summary, "seconds": time.time() - t0,
+                "blind_to_dynamic_obstacles": blind, "margin": reference.MARGIN,
+                "fallback_plans": int(np.sum(ref["margin"] < reference.MARGIN)),
+                "intervals": "Wilson 95% for rates, normal 95% of the mean over episodes otherwise; no seeds"}
+            config = {"config": ""} if swept else {}
+            rows.append({"env": name, "algo": REFERENCE_ALGO, **config, "seed": "",
+                         **{m: summary[m]["mean"] for m in evaluation.METRICS + evaluation.PLANNING_METRICS},
+                         "solvable_share": share["mean"]})
+            cells = " ".join(f"{summary[m]['mean']:>6.3f} [{summary[m]['low']:.3f},{summary[m]['high']:.3f}]"
+                             if m in evaluation.RATES else f"{summary[m]['mean']:>9.3f} ±{summary[m]['high'] - summary[m]['mean']:>7.3f}"
+                             for m in columns)
+            print(f"{name:>12} {REFERENCE_LABEL:>{width}} {'-':>5} {cells} {solvable_cell:>18}"
+                  + ("  (blind to the moving obstacles)" if blind else ""), flush=True)
+    print("± is the 95% interval across seeds; [low,high] Wilson 95% intervals (the reference has no seeds; "
+          "the solvable share is a property of the levels)")
+    print(f"solvable: {share_note()}")
+    if args.reference:
+        print(f"{REFERENCE_LABEL}: a planner-follower that knows the static map (jaxnav.env.reference); not a "
+              "learned policy, no sensor; on dynamic-* it does not see the moving obstacles")
     if args.latency:
         report["latency_ms"] = {}
         for algo, (hp, params, _) in loaded.items():
@@ -192,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    print(f"wrote {os.path.join(args.out, 'eval.json')} and eval.csv (± is the 95% interval across seeds)")
+    print(f"wrote {os.path.join(args.out, 'eval.json')} and eval.csv")
     return 0
 
 

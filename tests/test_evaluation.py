@@ -151,7 +151,15 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     for s in range(2):
         total = sum(res["per_seed"][m][s] for m in ("goal_rate", "collision_rate", "timeout_rate"))
         assert abs(total - 1.0) < 1e-9
-    assert (out / "eval.csv").read_text().count("\n") == 5  # header + 2 scenarios x 2 seeds
+    assert (out / "eval.csv").read_text().count("\n") == 7  # header + 2 scenarios x (2 seeds + the reference)
+    assert set(res["per_seed"]) == set(evaluation.METRICS + evaluation.PLANNING_METRICS)
+    ref = report["reference"]["dynamic-v0"]
+    assert ref["blind_to_dynamic_obstacles"] and not report["reference"]["static1-v0"]["blind_to_dynamic_obstacles"]
+    assert ref["summary"]["goal_rate"]["n"] == 4 and 0 <= ref["summary"]["goal_rate"]["low"] <= ref["summary"]["goal_rate"]["high"] <= 1
+    assert report["planning"]["static1-v0"]["solvable_share"]["n"] == 4
+    assert eval_cli.main(["--episodes", "2", "--env", "static1", "--policies", str(tmp_path / "pol"), "--out",
+                          str(tmp_path / "out2"), "--no-reference"]) == 0
+    assert "reference" not in json.loads((tmp_path / "out2" / "eval.json").read_text())
     pol = str(tmp_path / "pol")
     assert eval_cli.main(["--policies", str(tmp_path / "missing")]) == 2
     assert eval_cli.main(["--policies", pol, "--env", "mars"]) == 2

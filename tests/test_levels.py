@@ -145,6 +145,13 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     a, b = (json.load(open(tmp_path / d / "eval.json")) for d in "ab")
     assert b["levels"] == {"static1-v1": out} and b["episodes"] == 5
     assert a["results"]["static1-v1"]["td3"]["per_seed"] == b["results"]["static1-v1"]["td3"]["per_seed"]
+    # The new figures come from the levels too: the same from the file as from the seed.
+    assert "spl" in b["results"]["static1-v1"]["td3"]["per_seed"]
+    share = lambda r: r["planning"]["static1-v1"]["solvable_share"]
+    assert share(a) == share(b) and share(b)["n"] == 5
+    assert a["reference"]["static1-v1"]["summary"] == b["reference"]["static1-v1"]["summary"]
+    rows = (tmp_path / "b" / "eval.csv").read_text().splitlines()
+    assert rows[0].endswith("spl,goal_rate_solvable,goal_rate_unsolvable,solvable_share") and rows[-1].startswith("static1-v1,reference,,")
     np.testing.assert_allclose(b["results"]["static1-v1"]["td3"]["per_seed"]["goal_rate"], want["goal"].mean(1))
     assert cli.main(["--policies", pol, "--levels", out, "--env", "static2"]) == 2
     assert cli.main(["--policies", pol, "--levels", out, "--episodes", "6"]) == 2
