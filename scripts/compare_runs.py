@@ -15,7 +15,9 @@ algorithms) the same way, scenario by scenario, from their per-seed rates:
     python scripts/compare_runs.py results/eval/eval.json:sac results/eval/separate_sac/eval.json
 
 Both must come from the same episodes (count and evaluation seed), so that the difference is the
-policies'. A report from before world versions names v0 scenarios bare; they are read as v0.
+policies'. A report from before world versions names v0 scenarios bare; they are read as v0. Where
+both files have them (eval.py since levels are planned), SPL and the goal rate among the solvable
+episodes are compared too.
 """
 from __future__ import annotations
 
@@ -89,7 +91,8 @@ def compare_monte_carlo(spec_a: str, spec_b: str) -> None:
     print("| scenario | metric | A | B | B − A (Welch 95%) |")
     print("|---|---|---|---|---|")
     for env in scenarios:
-        for m in END_METRICS:
+        planned = [m for m in ("spl", "goal_rate_solvable") if m in a[env] and m in b[env]]  # files since planning
+        for m in list(END_METRICS) + planned:
             sa, sb = across_seeds(a[env][m]), across_seeds(b[env][m])
             d, h = welch(a[env][m], b[env][m])
             print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± "

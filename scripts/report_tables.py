@@ -14,6 +14,12 @@
   output of train.py, copied beside the run's logs) where there is one;
 * latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
 
+From files written since the levels are planned (older files simply lack these): SPL and the goal
+rates among the episodes called solvable and unsolvable become tables like the other metrics, a
+table gives each scenario's share of solvable episodes (a property of the levels, with its Wilson
+interval), and the map-aware reference is a last column of every table it has a value for, with
+Wilson intervals for its rates; it is never marked best (it is not a learned policy).
+
 Several `--eval` files (all of the same episodes) become columns of the same tables; an algorithm
 met again is labelled with its file's folder, e.g. `tao_td3 [separate]`.
 """
@@ -31,13 +37,24 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jaxnav.rl.agents import ALGORITHMS  # noqa: E402
-from jaxnav.rl.evaluation import METRICS, across_seeds  # noqa: E402
+from jaxnav.rl.evaluation import METRICS, PLANNING_METRICS, RATES, across_seeds  # noqa: E402
 from jaxnav.env.scenarios import full_name, split_name  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
 PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}
 LOWER_IS_BETTER = {"collision_rate", "timeout_rate", "time_to_goal", "path_length"}
-NO_BEST = {"path_length"}  # shorter is not better when it comes with fewer successes
+NO_BEST = {"path_length", "goal_rate_unsolvable"}  # shorter is not better when it comes with fewer successes
+HEADINGS = {"velocity": " (over successful episodes)", "time_to_goal": " (over successful episodes)",
+            "path_length": " (over successful episodes)",
+            "spl": " (success weighted by path length, over the solvable episodes; S = 0 for a failure)",
+            "goal_rate_solvable": " (among the solvable episodes)",
+            "goal_rate_unsolvable": " (among the episodes the lattice calls closed)"}
+SOLVABLE_NOTE = ("Solvable: `planning.reachable` on the level's static obstacles, a conservative lattice test "
+                 "(True proves the level solvable; a level it calls closed may be open through a gap it "
+                 "over-closes, so the solvable share is a lower bound).")
+REFERENCE_NOTE = ("The reference is not a learned policy: it knows the static map, plans on it and follows "
+                  "the plan under the agents' limits, with no sensor; on dynamic-* it is blind to the moving "
+                  "obstacles. One run, no seeds: Wilson 95% intervals for rates, normal 95% otherwise.")
 
 
 END_METRICS = ("goal_rate", "collision_rate", "timeout_rate")
@@ -98,8 +115,24 @@ def wall_clock(log: str) -> list[tuple[int, int, float, str]]:
 def fmt(s: dict, digits: int = 3) -> str:
     if s["n"] == 0:
         return "–"
-    ci = "" if not np.isfinite(s["ci95"]) else f" ± {s['ci95']:.{digits}f}"
+    ci = "" if s.get("ci95") is None or not np.isfinite(s["ci95"]) else f" ± {s['ci95']:.{digits}f}"
     return f"{s['mean']:.{digits}f}{ci}"
+
+
+def fmt_interval(s: dict | None, digits: int = 3) -> str:
+    """A value with a [low, high] interval (eval.py's reference, the solvable share)."""
+    if s is None or s.get("mean") is None or s.get("n", 1) == 0:
+        return "–"
+    if s.get("low") is None or s.get("high") is None:
+        return f"{s['mean']:.{digits}f}"
+    return f"{s['mean']:.{digits}f} [{s['low']:.{digits}f}, {s['high']:.{digits}f}]"
+
+
+def fmt_reference(s: dict | None, metric: str, digits: int = 3) -> str:
+    if s is None or s.get("mean") is None or metric in RATES:
+        return fmt_interval(s, digits)
+    half = None if s.get("high") is None else s["high"] - s["mean"]
+    return f"{s['mean']:.{digits}f}" + ("" if half is None or not np.isfinite(half) else f" ± {half:.{digits}f}")
 
 
 def main() -> None:
@@ -171,13 +204,33 @@ def main() -> None:
                     columns[label] = (a, {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
                                       report.get("latency_ms", {}).get(a))
         print(f"### Monte Carlo: {first['episodes']} episodes per scenario, evaluation seed {first['seed']}\n")
-        for metric in METRICS:
-            print(f"**{metric}**" + (" (over successful episodes)" if metric in ("velocity", "time_to_goal", "path_length") else ""))
+        # The reference and the levels' figures are the same in every file of the same episodes: the first one's.
+        reference = {}
+        planned = {}
+        for _, report in reports:
+            for e, r in (report.get("reference") or {}).items():
+                reference.setdefault(e, r)
+            for e, p in (report.get("planning") or {}).items():
+                planned.setdefault(e, p)
+        ref_label = next((r.get("name") for r in reference.values() if r.get("name")), "reference")
+        has_planning = any(m in res[e]["summary"] for _, res, _ in columns.values() for e in res for m in PLANNING_METRICS)
+        notes = ([SOLVABLE_NOTE] if has_planning or planned else []) + ([REFERENCE_NOTE + " † on a scenario with "
+                                                                         "moving obstacles: blind to them."] if reference else [])
+        if notes:
+            print(" ".join(notes) + "\n")
+        for metric in METRICS + PLANNING_METRICS:
+            have = {c for c, (_, res, _) in columns.items() if any(metric in res[e]["summary"] for e in res)}
+            refs = {e: r["summary"].get(metric) for e, r in reference.items() if e in envs and r["summary"].get(metric)}
+            if not have and not refs:
+                continue  # a file from before this metric existed
+            shown = [c for c in columns if c in have]
+            print(f"**{metric}**" + HEADINGS.get(metric, ""))
             print()
-            print("| scenario | " + " | ".join(columns) + " |")
-            print("|---|" + "---|" * len(columns))
+            print("| scenario | " + " | ".join(shown + ([ref_label] if refs else [])) + " |")
+            print("|---|" + "---|" * (len(shown) + bool(refs)))
             for e in envs:
-                cells = {c: res[e]["summary"][metric] for c, (_, res, _) in columns.items() if e in res}
+                cells = {c: res[e]["summary"][metric] for c, (_, res, _) in columns.items()
+                         if c in shown and e in res and metric in res[e]["summary"]}
                 best = None
                 if metric not in NO_BEST and len(cells) > 1:
                     sign = -1 if metric in LOWER_IS_BETTER else 1
@@ -186,8 +239,23 @@ def main() -> None:
                     lo, hi = top["mean"] - top["ci95"], top["mean"] + top["ci95"]
                     if all((r["mean"] + r["ci95"] < lo) if sign > 0 else (r["mean"] - r["ci95"] > hi) for r in rest):
                         best = order[0]
-                row = [(f"**{fmt(cells[c])}**" if c == best else fmt(cells[c])) if c in cells else "–" for c in columns]
+                row = [(f"**{fmt(cells[c])}**" if c == best else fmt(cells[c])) if c in cells else "–" for c in shown]
+                if refs:
+                    blind = reference.get(e, {}).get("blind_to_dynamic_obstacles") and e in refs
+                    row.append(fmt_reference(refs.get(e), metric) + (" †" if blind else ""))
                 print(f"| {e} | " + " | ".join(row) + " |")
+            print()
+        if planned:
+            print("**solvable share** (of the episodes; a property of the levels, the same for every policy; "
+                  "Wilson 95% interval)\n")
+            print("| scenario | solvable | episodes | median ℓ̂ (m) | planning time (s) |")
+            print("|---|---|---|---|---|")
+            for e in envs:
+                if e in planned:
+                    p, share = planned[e], planned[e]["solvable_share"]
+                    median = p.get("shortest_path_median")
+                    print(f"| {e} | {fmt_interval(share)} | {share['n']} | "
+                          f"{'–' if median is None else f'{median:.2f}'} | {p.get('seconds', float('nan')):.0f} |")
             print()
         latency = {c: (a, lat) for c, (a, _, lat) in columns.items() if lat is not None}
         if latency:

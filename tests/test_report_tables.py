@@ -211,3 +211,65 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
                           ((str(tmp_path / "a"), str(tmp_path / "b")), "--upto is required")]:
         out = _compare(*args, check=False)
         assert out.returncode != 0 and message in out.stderr, (args, out.stderr)
+
+
+def _planned_report(tmp_path, folder="planned"):
+    """An eval.json as eval.py writes it since levels are planned (the parts the scripts read)."""
+    seeds = np.arange(10) / 1000
+    from jaxnav.rl.evaluation import PLANNING_METRICS
+    results, reference, planning = {}, {}, {}
+    for env, dynamic in (("static1-v1", False), ("dynamic-v1", True)):
+        summary = {m: across_seeds(0.5 + seeds) for m in METRICS + PLANNING_METRICS}
+        results[env] = {"td3": {"summary": summary, "per_seed": {m: list(0.5 + seeds) for m in METRICS + PLANNING_METRICS}}}
+        reference[env] = {"name": "reference (map-aware, not learned)", "blind_to_dynamic_obstacles": dynamic,
+                          "summary": {m: {"mean": 0.9, "low": 0.85, "high": 0.94, "n": 100} for m in METRICS + PLANNING_METRICS}}
+        planning[env] = {"solvable_share": {"mean": 0.75, "low": 0.66, "high": 0.82, "solvable": 75, "n": 100},
+                         "seconds": 12.0, "shortest_path_median": 6.25}
+    (tmp_path / folder).mkdir()
+    path = tmp_path / folder / "eval.json"
+    path.write_text(json.dumps({"episodes": 100, "seed": 0, "results": results, "reference": reference,
+                                "planning": planning}))
+    return str(path)
+
+
+def test_spl_the_solvable_share_and_the_reference_column(tmp_path):
+    text = _run("--eval", _planned_report(tmp_path))
+    assert "not a learned policy" in text and "blind to the moving obstacles" in text and "conservative" in text
+    header = next(line for line in text.split("**spl**")[1].splitlines() if line.startswith("| scenario"))
+    assert header == "| scenario | td3 | reference (map-aware, not learned) |"
+    assert _row(text, "goal_rate_solvable", "static1-v1").endswith("| 0.900 [0.850, 0.940] |")  # Wilson, as written
+    assert _row(text, "goal_rate_solvable", "dynamic-v1").endswith("| 0.900 [0.850, 0.940] † |")  # blind there
+    assert _row(text, "spl", "static1-v1").endswith("| 0.900 ± 0.040 |")  # a mean: its normal half-width
+    assert "**" not in _row(text, "goal_rate", "static1-v1")  # the reference is never marked best
+    assert "| static1-v1 | 0.750 [0.660, 0.820] | 100 | 6.25 | 12 |" in text
+
+
+def test_an_old_report_beside_a_planned_one_and_compare_runs_on_spl(tmp_path):
+    seeds = np.arange(10) / 1000
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "eval.json").write_text(json.dumps({"episodes": 100, "seed": 0, "results": {"static1-v1": {"sac": {
+        "summary": {m: across_seeds(0.5 + seeds) for m in METRICS},
+        "per_seed": {m: list(0.5 + seeds) for m in METRICS}}}}}))
+    planned = _planned_report(tmp_path)
+    text = _run("--eval", str(old / "eval.json"), planned)
+    header = next(line for line in text.split("**spl**")[1].splitlines() if line.startswith("| scenario"))
+    assert header == "| scenario | td3 | reference (map-aware, not learned) |"  # sac has no SPL: not a column
+    assert "| scenario | sac | td3 | reference (map-aware, not learned) |" in text.split("**goal_rate**")[1]
+    assert "**spl**" not in _run("--eval", str(old / "eval.json"))  # an old file alone: the old tables
+    rows = _compare(f"{planned}:td3", planned).stdout.splitlines()
+    assert any(r.startswith("| static1-v1 | spl |") for r in rows) and any(r.startswith("| static1-v1 | goal_rate_solvable |") for r in rows)
+    rows = _compare(f"{planned}:td3", str(old / "eval.json")).stdout.splitlines()
+    assert not any("| spl |" in r for r in rows) and any("| goal_rate |" in r for r in rows)
+
+
+def test_plot_eval_draws_old_and_planned_reports(tmp_path):
+    out = tmp_path / "planned.png"
+    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), _planned_report(tmp_path), "--out", str(out)],
+                   check=True, capture_output=True)
+    assert out.stat().st_size > 10_000
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"episodes": 30, "seed": 0, "results": {"a": {"td3": {"summary": {
+        m: across_seeds(0.5 + np.arange(3) / 100) for m in METRICS}}}}}))
+    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), str(old), "--out", str(tmp_path / "old.png")],
+                   check=True, capture_output=True)
