@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     width = max(8, len(REFERENCE_LABEL) if args.reference else 0, *(len(a) for a in loaded))
     swept = any(" " in a for a in loaded)
     columns = evaluation.METRICS + TABLE_PLANNING
-    print(f"{'env':>12} {'algo':>{width}} {'seeds':>5} " + " ".join(f"{m:>18}" for m in columns) + f" {'solvable':>18}")
+    print(f"{'env':>12} {'algo':>{width}} {'seeds':>5} " + " ".join(f"{m:>19}" for m in columns) + f" {'solvable':>19}")
     for name in dict.fromkeys(n for names in targets.values() for n in names):
         env, env_params = jaxnav.make(name)
         lv = level_sets[name][1] if name in level_sets else None
@@ -208,8 +208,8 @@ def main(argv: list[str] | None = None) -> int:
                 config = {"config": algo.partition(" ")[2]} if swept else {}
                 rows.append({"env": name, "algo": algorithm_of(algo), **config, "seed": s,
                              **{m: float(per_seed[m][s]) for m in metrics}, "solvable_share": share["mean"]})
-            cells = " ".join(f"{summary[m]['mean']:>9.3f} ±{summary[m]['ci95']:>7.3f}" for m in columns)
-            print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells} {solvable_cell:>18}", flush=True)
+            cells = " ".join(f"{summary[m]['mean']:>10.3f} ±{summary[m]['ci95']:>7.3f}" for m in columns)
+            print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells} {solvable_cell:>19}", flush=True)
         if args.reference:
             t0 = time.time()
             ref = evaluation.evaluate_reference(env, env_params, keys, levels=lv)
@@ -224,10 +224,10 @@ def main(argv: list[str] | None = None) -> int:
             rows.append({"env": name, "algo": REFERENCE_ALGO, **config, "seed": "",
                          **{m: summary[m]["mean"] for m in evaluation.METRICS + evaluation.PLANNING_METRICS},
                          "solvable_share": share["mean"]})
-            cells = " ".join(f"{summary[m]['mean']:>6.3f} [{summary[m]['low']:.3f},{summary[m]['high']:.3f}]"
-                             if m in evaluation.RATES else f"{summary[m]['mean']:>9.3f} ±{summary[m]['high'] - summary[m]['mean']:>7.3f}"
+            cells = " ".join(f"{summary[m]['mean']:.3f} [{summary[m]['low']:.3f},{summary[m]['high']:.3f}]"
+                             if m in evaluation.RATES else f"{summary[m]['mean']:>10.3f} ±{summary[m]['high'] - summary[m]['mean']:>7.3f}"
                              for m in columns)
-            print(f"{name:>12} {REFERENCE_LABEL:>{width}} {'-':>5} {cells} {solvable_cell:>18}"
+            print(f"{name:>12} {REFERENCE_LABEL:>{width}} {'-':>5} {cells} {solvable_cell:>19}"
                   + ("  (blind to the moving obstacles)" if blind else ""), flush=True)
     print("± is the 95% interval across seeds; [low,high] Wilson 95% intervals (the reference has no seeds; "
           "the solvable share is a property of the levels)")
