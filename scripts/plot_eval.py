@@ -72,7 +72,7 @@ def main() -> None:
                 low = np.array([np.nan if v.get("low") is None else v["low"] for v in s])
                 high = np.array([np.nan if v.get("high") is None else v["high"] for v in s])
                 name = next((r.get("name") for r in refs.values() if r.get("name")), REFERENCE)
-                ax.bar(offset, mean, width, yerr=[mean - low, high - mean], color="0.8", hatch="//", edgecolor="0.4",
+                ax.bar(offset, mean, width, yerr=[np.maximum(mean - low, 0), np.maximum(high - mean, 0)], color="0.8", hatch="//", edgecolor="0.4",
                        label=f"{name}; on dynamic-* blind to the moving obstacles", capsize=3)
                 continue
             s = [report["results"][e].get(algo, {}).get("summary", {}).get(metric, {}) for e in envs]
