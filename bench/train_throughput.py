@@ -3,6 +3,7 @@
     python bench/train_throughput.py                    # 10 seeds, all three algorithms
     python bench/train_throughput.py --algos tao_td3 --seeds 10
     python bench/train_throughput.py --precisions float32 bfloat16   # the default: both, back to back
+    python bench/train_throughput.py --worlds v1 v2 --precisions float32   # training-v1 beside training-v2
 
 For each algorithm: the median time of one vmapped exploring episode (rollout, stopping when every
 seed's episode has ended), of one episode's updates (10 critic + 5 actor, all seeds), the
@@ -10,7 +11,10 @@ projected wall-clock of the 10,000-episode run, and the matmul FLOP/s of the upd
 its jaxpr, loops included; see `matmul_flops`) against a float32 matmul peak measured in the same
 process. Each precision (`HParams.precision`) is timed back to back in the same process; the last
 line is the bfloat16 / float32 speed-up of the updates and of the rollout per step (the two
-precisions' policies act differently, so their episodes differ in length).
+precisions' policies act differently, so their episodes differ in length). With `--worlds`, each
+algorithm trains on `training-<world>` of each world back to back (default: `training`, the latest
+world); the last lines are each world's episode time (rollout + updates) and rollout time per step
+against the first world's: what a world's resets cost a training run.
 """
 from __future__ import annotations
 
@@ -81,38 +85,56 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--warm-episodes", type=int, default=20, help="episodes run first to fill the replay")
     parser.add_argument("--precisions", nargs="+", default=["float32", "bfloat16"], choices=networks.PRECISIONS)
+    parser.add_argument("--worlds", nargs="+", default=None, help="world versions, each on training-<world>")
     args = parser.parse_args()
 
-    env, params = jaxnav.make("training")
+    worlds = args.worlds or [None]
+    envs = {w: jaxnav.make("training" if w is None else f"training-{w}") for w in worlds}
     peak = matmul_peak(args.repeats)
     sharding = training.seed_sharding(args.seeds)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s (one device); {args.seeds} seeds over "
           f"{sharding.mesh.size} device(s)")
-    print(f"{'algo':>8} {'precision':>9} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
+    print(f"{'algo':>8} {'precision':>12} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
           f"{'update GFLOP/s':>15} {'% of peak':>9}")
-    times = {}
+    times, per_world = {}, {}
     for algo, precision in [(a, p) for a in args.algos for p in args.precisions]:
         hp = agents.HParams(algorithm=algo, precision=precision)
-        tr = training.make_train(hp, env, params)
-        ts = jax.jit(jax.vmap(tr.init))(jax.device_put(jax.random.split(jax.random.PRNGKey(0), args.seeds), sharding))
-        chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)
-        ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
-        keys = jax.device_put(jax.random.split(jax.random.PRNGKey(1), args.seeds), sharding)
-
-        # As `experiment.Run` runs them: each device its own seeds, no waiting for the others.
-        each = lambda fn: jax.jit(training.on_each_device(jax.vmap(fn), sharding))
-        roll = each(lambda p, k: tr.rollout(p, k, params, True))
-        t_roll = median_time(roll, ts.agent.params, keys, repeats=args.repeats)
-        steps = float(jnp.max(roll(ts.agent.params, keys).length))
-
-        upd = each(lambda a, b, k: agents.update(a, b, k, hp))
-        t_upd = median_time(upd, ts.agent, ts.replay, keys, repeats=args.repeats)
-        flops = matmul_flops(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)), ts.agent, ts.replay, keys)
-        projected = (t_roll + t_upd) * args.episodes / 60
-        times[algo, precision] = (t_upd, t_roll / steps)  # rollouts compared per step: episodes differ
-        print(f"{algo:>8} {precision:>9} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
-              f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
+        progs = {}
+        for world in worlds:
+            env, params = envs[world]
+            tr = training.make_train(hp, env, params)
+            ts = jax.jit(jax.vmap(tr.init))(jax.device_put(jax.random.split(jax.random.PRNGKey(0), args.seeds), sharding))
+            chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)
+            ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
+            keys = jax.device_put(jax.random.split(jax.random.PRNGKey(1), args.seeds), sharding)
+            # As `experiment.Run` runs them: each device its own seeds, no waiting for the others.
+            each = lambda fn: jax.jit(training.on_each_device(jax.vmap(fn), sharding))
+            roll = each(lambda p, k, tr=tr, params=params: tr.rollout(p, k, params, True))
+            upd = each(lambda a, b, k: agents.update(a, b, k, hp))
+            progs[world] = (roll, (ts.agent.params, keys), upd, (ts.agent, ts.replay, keys))
+        # The worlds in turns, one repeat each round after round, so that a busy moment of the
+        # shared CPU hits all alike.
+        runs = {w: ([], []) for w in worlds}
+        for _ in range(args.repeats):
+            for w, (roll, roll_in, upd, upd_in) in progs.items():
+                runs[w][0].append(median_time(roll, *roll_in, repeats=1))
+                runs[w][1].append(median_time(upd, *upd_in, repeats=1))
+        for world, (roll, roll_in, upd, upd_in) in progs.items():
+            t_roll, t_upd = (float(np.median(x)) for x in runs[world])
+            steps = float(jnp.max(roll(*roll_in).length))
+            flops = matmul_flops(jax.vmap(lambda a, b, k: agents.update(a, b, k, hp)), *upd_in)
+            projected = (t_roll + t_upd) * args.episodes / 60
+            if world == worlds[0]:
+                times[algo, precision] = (t_upd, t_roll / steps)  # rollouts compared per step: episodes differ
+            per_world[algo, precision, world] = (t_roll + t_upd, t_roll / steps)
+            label = precision if world is None else f"{precision} {world}"
+            print(f"{algo:>8} {label:>12} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
+                  f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
+    for w in worlds[1:]:
+        print(f"training-{w} / training-{worlds[0]} throughput (episode: rollout + updates; rollout per step): " + "; ".join(
+            f"{a} {p} " + " ".join(f"{f / b:.2f}x" for f, b in zip(per_world[a, p, worlds[0]], per_world[a, p, w]))
+            for a in args.algos for p in args.precisions))
     mem = replay.replay_nbytes(n_seeds=10)
     print(f"# replay memory, 10 TAO-TD3 seeds at capacity: {mem}")
     if {"float32", "bfloat16"} <= set(args.precisions):

@@ -93,3 +93,34 @@ def test_batched_equals_single():
         one = jax.jit(env.sample_level)(jax.random.split(jax.random.key(3), 4)[i], params)
         np.testing.assert_array_equal(np.asarray(one.goal), np.asarray(lvs.goal[i]))
         np.testing.assert_array_equal(np.asarray(one.start), np.asarray(lvs.start[i]))
+
+
+def test_fallback_goal_on_packed_rows_equals_the_plain_count_over_every_node():
+    # `_region_goal` counts on popcounts of packed rows; the plain way unpacks every node,
+    # takes a cumulative count and an argmax. Same draws, bit for bit, on random regions.
+    params = jaxnav.make("static3-v2")[1]
+    n = worlds.V2_NODES
+    xy = np.asarray(planning.node_coords(params, n), np.float32)
+    nodes = np.stack(np.broadcast_arrays(xy[None, :], xy[:, None]), -1).reshape(-1, 2)
+    lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
+    inside = np.all((nodes >= lo) & (nodes <= hi), axis=-1)
+    rng = np.random.default_rng(0)
+    fn = jax.jit(lambda r, s, k: worlds._region_goal(r, s, k, params))
+    for trial in range(40):
+        density = [0.0, 0.002, 0.02, 0.3, 1.0][trial % 5]  # empty, a few nodes, sparse, dense, full
+        masks = rng.random((2, n, n)) < density
+        starts = rng.uniform(lo, hi, (2, 2)).astype(np.float32)
+        key = jax.random.key(trial)
+        has_node, node_of, drawn, farthest, any_home = jax.device_get(fn(planning.pack(jnp.asarray(masks)), starts, key))
+        home = masks.reshape(2, -1) & inside
+        d2 = np.asarray(jnp.sum((jnp.asarray(nodes)[None] - jnp.asarray(starts)[:, None]) ** 2, axis=-1))
+        count = np.cumsum(home & (d2 >= np.float32(params.min_start_goal_dist) ** 2), axis=1)
+        assert list(has_node) == list(count[:, -1] > 0)
+        assert bool(any_home) == bool(home[0].any())
+        if count[:, -1].any():
+            i = int(np.argmax(count[:, -1] > 0))
+            assert node_of == i
+            pick = int(np.floor(float(jax.random.uniform(key)) * count[i, -1]))
+            np.testing.assert_array_equal(drawn, nodes[np.argmax(count[i] > pick)])
+        if home[0].any():
+            np.testing.assert_array_equal(farthest, nodes[np.argmax(np.where(home[0], d2[0], -1.0))])

@@ -85,13 +85,14 @@ def clearance(level, params, points: jax.Array) -> jax.Array:
 # ---------------------------------------------------------------- bit masks of lattice rows
 
 
-def _words(nodes: int) -> int:
+def words(nodes: int) -> int:
+    """Words (32 nodes each) per packed lattice row."""
     return -(-nodes // 32)
 
 
 def _span_mask(lo, hi, nodes: int):
     """Bit masks (..., W) uint32 of the columns j with lo <= j <= hi (int arrays (...))."""
-    W = _words(nodes)
+    W = words(nodes)
     base = 32 * jnp.arange(W)
     a = jnp.clip(lo[..., None] - base, 0, 32)  # first bit in each word (32: none)
     b = jnp.clip(hi[..., None] - base, -1, 31)  # last bit in each word (-1: none)
@@ -103,7 +104,7 @@ def _span_mask(lo, hi, nodes: int):
 def pack(mask: jax.Array) -> jax.Array:
     """(nodes, nodes) bool -> (nodes, W) uint32: bit b of word k of row i is column 32k + b."""
     n = mask.shape[-1]
-    W = _words(n)
+    W = words(n)
     bits = jnp.pad(mask, [(0, 0)] * (mask.ndim - 1) + [(0, 32 * W - n)]).reshape(mask.shape[:-1] + (W, 32))
     return jnp.sum(bits.astype(jnp.uint32) << jnp.arange(32, dtype=jnp.uint32), axis=-1, dtype=jnp.uint32)
 

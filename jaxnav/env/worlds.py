@@ -121,6 +121,40 @@ class _Draft(NamedTuple):
     dynamic: jax.Array
 
 
+def _region_goal(regions, starts, key, params):
+    """The fallback goal of v2 when no candidate joins a start: regions (S, nodes, W) packed,
+    starts (S, 2) -> has_node (S,) (the start's region has a node in the spawn square at least
+    `min_start_goal_dist` from it), node_of (the first such start), drawn (2,) (one such node of
+    it, uniform, from `key`), farthest (2,) (the node of region 0 in the spawn square farthest from
+    start 0) and any_home (region 0 has a node in the spawn square). The nodes are counted on the
+    packed rows (popcounts), so only one word is ever unpacked: a quarter of the reset's cost
+    when done on the unpacked lattice."""
+    S = starts.shape[0]
+    n, W = V2_NODES, planning.words(V2_NODES)
+    lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
+    xy = planning.node_coords(params, n)
+    square = (xy >= lo) & (xy <= hi)  # a goal stays in the spawn square (its space)
+    d2 = (xy[None, None, :] - starts[:, None, 0:1]) ** 2 + (xy[None, :, None] - starts[:, None, 1:2]) ** 2  # (S, rows, cols)
+    home = regions & planning.pack(square[None, :] & square[:, None])  # (S, rows, W)
+    far = home & planning.pack(d2 >= params.min_start_goal_dist**2)
+    count = jnp.cumsum(jax.lax.population_count(far).reshape(S, -1).astype(jnp.int32), axis=1)  # (S, rows·W)
+    has_node = count[:, -1] > 0
+    node_of = jnp.argmax(has_node)
+    pick = jnp.floor(jax.random.uniform(key) * count[node_of, -1]).astype(count.dtype)
+    w = jnp.argmax(count[node_of] > pick)  # the word holding the pick-th node, row-major
+    bits = planning.unpack(far[node_of].reshape(-1)[w][None], 32)  # (32,)
+    b = jnp.argmax(jnp.cumsum(bits) > pick - (count[node_of, w] - jnp.sum(bits)))
+    drawn = jnp.stack([xy[(w % W) * 32 + b], xy[w // W]])
+    # In each row the node farthest from the start is the row's first or its last.
+    row_bits = planning.unpack(home[0], n)  # (rows, cols)
+    first, last = jnp.argmax(row_bits, axis=1), n - 1 - jnp.argmax(row_bits[:, ::-1], axis=1)
+    ends = jnp.stack([first, last], axis=1)  # (rows, 2)
+    end_d2 = jnp.where(jnp.any(row_bits, axis=1)[:, None], jnp.take_along_axis(d2[0], ends, axis=1), -1.0)
+    r = jnp.argmax(end_d2.reshape(-1))
+    farthest = jnp.stack([xy[ends.reshape(-1)[r]], xy[r // 2]])
+    return has_node, node_of, drawn, farthest, jnp.any(home[0] != 0)
+
+
 def obstacles_v2(key, start, goal, params, M: int, V: int, K: int) -> dict[str, jax.Array]:
     """World v2: v1's obstacles (placed clear of v1's start and goal draws, s0 and g0), then the
     first start of (s0, g0) whose free region on the lattice holds a goal candidate, and the first
@@ -150,19 +184,7 @@ def obstacles_v2(key, start, goal, params, M: int, V: int, K: int) -> dict[str, 
     ok = clear & far & reached  # (2, G)
     has = jnp.any(ok, axis=1)
     which = jnp.argmax(has)  # 0 unless only g0 as start works
-    xy = planning.node_coords(params, V2_NODES)
-    nodes = jnp.stack(jnp.broadcast_arrays(xy[None, :], xy[:, None]), -1).reshape(-1, 2)  # row-major (i, j)
-    inside = jnp.all((nodes >= lo) & (nodes <= hi), axis=-1)  # a goal stays in the spawn square (its space)
-    home = planning.unpack(regions, V2_NODES).reshape(2, -1) & inside  # (2, nodes²)
-    d2 = jnp.sum((nodes[None] - starts[:, None]) ** 2, axis=-1)
-    # No candidate: a node of a start's region drawn uniformly among those far enough from it.
-    count = jnp.cumsum(home & (d2 >= params.min_start_goal_dist**2), axis=1)  # (2, nodes²)
-    has_node = count[:, -1] > 0
-    node_of = jnp.argmax(has_node)
-    pick = jnp.floor(jax.random.uniform(jax.random.fold_in(key, 3)) * count[node_of, -1]).astype(count.dtype)
-    drawn = nodes[jnp.argmax(count[node_of] > pick)]
-    farthest = nodes[jnp.argmax(jnp.where(home[0], d2[0], -1.0))]
-    any_home = jnp.any(home[0])
+    has_node, node_of, drawn, farthest, any_home = _region_goal(regions, starts, jax.random.fold_in(key, 3), params)
     found = jnp.any(has)
     new_start = jnp.where(found, starts[which], jnp.where(jnp.any(has_node), starts[node_of], start))
     fallback = jnp.where(jnp.any(has_node), drawn, jnp.where(any_home, farthest, goal))
