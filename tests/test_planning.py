@@ -209,3 +209,56 @@ def test_flood_fill_against_breadth_first_search():
         seed[rng.integers(0, planning.NODES, 3), rng.integers(0, planning.NODES, 3)] = True
         got = planning.unpack(fill(planning.pack(jnp.asarray(free)), planning.pack(jnp.asarray(seed))), planning.NODES)
         np.testing.assert_array_equal(np.asarray(got), naive_fill(free, seed))
+
+
+def dijkstra(free, sources, h):
+    """Float64 Dijkstra over the 16 moves of `planning._moves` (a knight's move needs its two
+    middle nodes free), distances from `sources` -> (n, n), inf unreached."""
+    import heapq
+
+    n = free.shape[0]
+    moves = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+    moves += [(a * s, b * t) for a, b in ((1, 2), (2, 1)) for s in (-1, 1) for t in (-1, 1)]
+    dist = np.full((n, n), np.inf)
+    heap = [(0.0, i, j) for i, j in zip(*np.nonzero(sources & free))]
+    for _, i, j in heap:
+        dist[i, j] = 0.0
+    heapq.heapify(heap)
+    ok = lambda a, b: 0 <= a < n and 0 <= b < n and free[a, b]
+    while heap:
+        d, i, j = heapq.heappop(heap)
+        if d > dist[i, j]:
+            continue
+        for di, dj in moves:
+            a, b = i + di, j + dj
+            if not ok(a, b):
+                continue
+            if abs(di) + abs(dj) == 3:  # the two nodes between: the moves are symmetric
+                mi, mj = (i + di // 2, j) if abs(di) == 2 else (i, j + dj // 2)
+                si, sj = (i + di // 2, j + dj) if abs(di) == 2 else (i + di, j + dj // 2)
+                if not (ok(mi, mj) and ok(si, sj)):
+                    continue
+            nd = d + h * math.hypot(di, dj)
+            if nd < dist[a, b]:
+                dist[a, b] = nd
+                heapq.heappush(heap, (nd, a, b))
+    return dist
+
+
+def test_distance_sweeps_equal_dijkstra_on_random_lattices():
+    # Row sweeps reach Bellman-Ford's fixed point: mazes whose shortest paths turn back and
+    # forth many times, against an independent float64 Dijkstra.
+    rng = np.random.default_rng(11)
+    n, h = 48, 0.1
+    relax = jax.jit(lambda f, s: planning._relax(f, s, h))
+    for density in (0.0, 0.2, 0.35, 0.45):
+        free = rng.random((n, n)) > density
+        free[:, 10] = free[:, 30] = False  # two walls with a door at opposite ends: a serpentine
+        free[n - 3:, 10] = free[:3, 30] = True
+        sources = np.zeros((n, n), bool)
+        sources[rng.integers(0, n), rng.integers(0, 5)] = True
+        want = dijkstra(free, sources, h)
+        got = np.asarray(relax(jnp.asarray(free), jnp.asarray(sources)), np.float64)
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+        fin = np.isfinite(want)
+        np.testing.assert_allclose(got[fin], want[fin], rtol=2e-6, atol=1e-5)

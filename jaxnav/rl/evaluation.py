@@ -191,7 +191,7 @@ def episode_summary(per_episode: dict, dt: float, plans: dict | None = None) -> 
 
 def _level_figures(level, params):
     solvable = planning.reachable(level, params)
-    # The field is the cost (most levels: about 0.2 s each on one CPU core); a closed level skips it.
+    # The field is the cost (10-20 ms a level on one CPU core); a closed level skips it.
     shortest = jax.lax.cond(solvable, lambda: planning.shortest_path_length(level, params), lambda: jnp.float32(jnp.inf))
     return {"solvable": solvable, "shortest": shortest}
 
@@ -205,7 +205,7 @@ def map_levels(fn, levels: Level, params: EnvParams, batch: int = 1):
     `batch` levels at a time under `vmap` (the last batch padded by repeating a level); batch 1 runs
     one jitted level after another. On the CPU one at a time is fastest: planning's fields are
     `while_loop`s, which under `vmap` run every level as long as the slowest one and slowed a
-    batch of 16 to 2.9x the time per level (2026-12-21, e3ba890, AMD EPYC). Compiled once per env
+    batch of 16 to 4-5x the time per level (128 training-v1 levels; 2026-12-22, AMD EPYC). Compiled once per env
     sizes whatever E is."""
     host = jax.device_get(levels)
     E = num_levels(host)
