@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--env", nargs="+", default=None,
                    help=f"scenarios ({', '.join(jaxnav.SCENARIOS)}); a bare name means the world version each policy "
                         f"was trained on, a versioned one (training-v0) that version; all: the five of the policy's "
-                        f"version, all-v0 / all-v1: the five of that version (default: all)")
+                        f"version, all-v0 / all-v1 / all-v2: the five of that version (default: all)")
     p.add_argument("--levels", nargs="+", default=None, metavar="FILE",
                    help="level files (scripts/save_levels.py): evaluate on their maps, each file's scenario, "
                         "instead of --env; step noise still from --seed")

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="policy folder, run folder, or folder of them per algorithm")
     p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS))
     p.add_argument("--env", nargs="+", default=["static3"],
-                   help="scenarios; bare: the policy's world; versioned (static3-v0); all / all-v0 / all-v1")
+                   help="scenarios; bare: the policy's world; versioned (static3-v0); all / all-v0 / all-v1 / all-v2")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0, help="evaluation seed (eval.py's): fixes the episodes")
     p.add_argument("--policy-seed", type=int, default=0, help="which training seed of each policy folder")

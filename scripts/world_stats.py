@@ -145,7 +145,7 @@ def main(argv=None) -> int:
                          f"| {s['pocket>0.5']:.0%} | {s['rho']:.2f} | {s['covered']:.3f} ± {s['covered_ci']:.3f} "
                          f"| {s['left_out']:.2%} | {s['reachable']:.1%} [{lo:.1%}, {hi:.1%}] |")
             print(lines[-1], flush=True)
-            if version == "v1":
+            if version in ("v1", "v2"):  # v2 keeps v1's obstacles, so it must keep its cover too
                 ok &= abs(s["covered"] - s["rho"]) <= COVER_TOLERANCE
                 if s["scenario"] == "training-v1":
                     ok &= s["solidity"] <= TARGETS["median solidity <="]
@@ -153,7 +153,7 @@ def main(argv=None) -> int:
                     ok &= s["pocket>0.5"] >= TARGETS["share of pockets > 0.5 m >="]
     verdict = ("v1 meets its targets" if ok else "v1 MISSES a target") + (
         f" (training-v1: median solidity <= 0.70, median deepest pocket >= 0.8 m, >= 60% of pockets > 0.5 m;"
-        f" every v1 scenario: covered within ±{COVER_TOLERANCE} of ρ)")
+        f" every v1 and v2 scenario: covered within ±{COVER_TOLERANCE} of ρ)")
     lines += ["", verdict, "", f"{time.perf_counter() - start:.0f} s in all, of which {reach_s:.0f} s the exact "
               f"reachability ({n_scen} scenarios)."]
     print(verdict)

@@ -1,4 +1,8 @@
-"""NavEnv: map sampling, sensing, dynamics, termination, vmapping and input checks."""
+"""NavEnv: map sampling, sensing, dynamics, termination, vmapping and input checks.
+
+The map checks run on world v1, whose placement rules they state (start and goal 3 m apart and
+0.3 m clear, every obstacle placed); world v2 conditions v1's maps and has its own contract
+(tests/test_world_v2.py)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,7 +13,7 @@ from jaxnav.env import geometry
 from jaxnav.env.navenv import EnvState, NavEnv
 from reference import point_in_polygon_ref, point_segment_distance_ref, polygon_area_ref
 
-ENV = NavEnv()
+ENV = NavEnv(world="v1")
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +22,7 @@ def maps():
     reset = jax.jit(jax.vmap(ENV.reset, in_axes=(0, None)))
     out = {}
     for i, name in enumerate(jaxnav.SCENARIOS):
-        _, params = jaxnav.make(name)
+        _, params = jaxnav.make(f"{name}-v1")
         obs, states = reset(jax.random.split(jax.random.PRNGKey(100 + i), 2000), params)
         out[name] = (params, jax.device_get(obs), jax.device_get(states))
     return out

@@ -107,7 +107,7 @@ def test_bad_level_files_raise_a_clear_error(saved, tmp_path):
     with pytest.raises(ValueError, match="holds levels of world v1, but the env is world v0"):
         levels.load(path, env=NavEnv(world="v0"))
     with pytest.raises(ValueError, match="saved for max_obstacles=12, but the env has max_obstacles=14"):
-        levels.load(path, env=NavEnv(max_obstacles=14))
+        levels.load(path, env=NavEnv(world="v1", max_obstacles=14))
     with pytest.raises(ValueError, match="holds levels of dynamic-v1, not static3-v1"):
         levels.load(path, env=env, scenario="static3-v1")
     with pytest.raises(ValueError, match="meta lacks"):

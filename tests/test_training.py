@@ -99,7 +99,7 @@ def test_resume_before_the_first_checkpoint_starts_afresh_and_still_checks_setti
 
 
 def test_runs_name_their_world_and_old_run_folders_are_v0():
-    assert RunConfig().env == "training-v1" and RunConfig().world == "v1"
+    assert RunConfig().env == "training-v2" and RunConfig().world == "v2"
     assert RunConfig(env="static3-v0").world == "v0"
     old = RunConfig.from_json({"algorithm": "td3", "seeds": 2, "episodes": 4, "env": "training", "hp": {}})
     assert old.env == "training-v0"  # config.json written before world versions

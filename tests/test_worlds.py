@@ -77,15 +77,17 @@ def test_v1_is_unchanged_bit_for_bit(scenario):
 
 
 def test_names_carry_the_version_and_bare_means_latest():
-    assert worlds.LATEST == "v1"
-    assert scenarios.full_name("training") == "training-v1"
+    assert worlds.LATEST == "v2"
+    assert scenarios.full_name("training") == "training-v2"
     assert scenarios.full_name("training", "v0") == "training-v0"
     assert scenarios.full_name("static3-v0", "v1") == "static3-v0"  # an explicit version wins
     assert scenarios.scenario_names("v0") == ["static1-v0", "training-v0", "static2-v0", "static3-v0", "dynamic-v0"]
     env0, p0 = jaxnav.make("training-v0")
-    env1, p1 = jaxnav.make("training")
+    env1, p1 = jaxnav.make("training-v1")
+    env2, p2 = jaxnav.make("training")
     assert (env0.world, env0.max_vertices, p0.clearance) == ("v0", 10, 1.0)
     assert (env1.world, env1.max_vertices, p1.clearance) == ("v1", 16, 0.3)
+    assert (env2.world, env2.max_vertices, p2) == ("v2", 16, p1)  # v2: v1's settings, solvable maps
     assert p1.area_scale == worlds.V1_AREA_SCALE["training"]
     assert env1.default_params == p1 and env0.default_params == p0
     with pytest.raises(ValueError, match="unknown scenario 'training-v9'"):

@@ -217,4 +217,4 @@ WORLDS: dict[str, World] = {
     "v1": World("v1", obstacles_v1, 16, V1_PARAMS, V1_AREA_SCALE),
     "v2": World("v2", obstacles_v2, 16, V1_PARAMS, V1_AREA_SCALE),
 }
-LATEST = "v1"
+LATEST = "v2"  # what a bare scenario name, `jaxnav.make("training")` and train.py use
