@@ -88,7 +88,7 @@ def test_sweep_folders_are_keyed_by_configuration_and_evaluated_per_configuratio
     assert eval_cli.main(["--policies", str(out), "--episodes", "3", "--env", "training", "--out", str(tmp_path),
                           "--no-reference"]) == 0
     report = json.loads((tmp_path / "eval.json").read_text())
-    assert sorted(report["results"]["training-v1"]) == sorted(f"td3 {name}" for name in labels)
+    assert sorted(report["results"]["training-v2"]) == sorted(f"td3 {name}" for name in labels)
     rows = _rows(tmp_path / "eval.csv")
     assert len(rows) == 8 and {r["config"] for r in rows} == set(labels) and {r["algo"] for r in rows} == {"td3"}
 

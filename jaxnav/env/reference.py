@@ -1,7 +1,7 @@
 """A map-aware reference controller: it knows the level's static obstacles, plans on them, and
 flies the plan with the agents' own actions. Not a learned policy; it has no sensor.
 
-    plan = reference.plan(level, params)               # once per level (a few hundred ms on a CPU)
+    plan = reference.plan(level, params)               # once per level (tens of ms on a CPU)
     action = reference.act(plan, state, params)        # each step; then env.step(key, state, action, params)
 
 It answers what a scenario allows: an agent that knew the map, flying under the same unicycle
@@ -37,7 +37,7 @@ then holds its position until the time limit (a timeout, never a collision).
 
 So on static obstacles it cannot collide (up to float32 rounding, which `GUARD` covers); what it can
 do is time out (a lattice that over-closes a gap, a path longer than the time limit allows).
-Everything is jittable and vmappable; `plan` runs two Bellman-Ford fields at most, so batch it with
+Everything is jittable and vmappable; `plan` runs two distance fields at most, so batch it with
 `lax.map` (one level at a time is fastest on a CPU) rather than `vmap`.
 """
 from __future__ import annotations
