@@ -13,19 +13,7 @@ cd "$(dirname "$0")/.."
 RUNS=${1:-results/runs/v1}
 
 for algo in tao_td3 td3 sac; do
-  out="$RUNS/$algo"
-  if [ ! -f "$out/policy/policy.json" ]; then
-    mkdir -p "$out"
-    python train.py --algo "$algo" --seeds 10 --env training-v1 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
-  fi
-  if [ "$RUNS" != results/runs/v1 ]; then
-    mkdir -p "results/runs/v1/$algo"
-    cp "$out/config.json" "$out/metrics.csv" "$out/train_log.csv" "results/runs/v1/$algo/"
-    if [ -f "$out/stdout.log" ]; then cp "$out/stdout.log" "results/runs/v1/$algo/"; fi
-  fi
-  rm -rf "results/policies/v1/$algo"
-  mkdir -p results/policies/v1
-  cp -r "$out/policy" "results/policies/v1/$algo"
+  bash scripts/train_and_ship.sh v1 "$RUNS" "$algo" --algo "$algo"
 done
 
 python eval.py --episodes 3000 --env all-v1 --algos tao_td3 td3 --policies results/policies/v1 --out results/eval/v1
@@ -41,18 +29,7 @@ python scripts/report_tables.py --eval results/eval/v1/eval.json results/eval/v1
 # The committed runs were trained on 2026-12-14 from a frozen checkout of 647ec52's code (commit 5825ee1).
 for algo in td3 sac; do
   name="${algo}_separate"
-  out="$RUNS/$name"
-  if [ ! -f "$out/policy/policy.json" ]; then
-    mkdir -p "$out"
-    python train.py --algo "$algo" --backbone separate --seeds 10 --env training-v1 --out "$out" --resume 2>&1 | tee -a "$out/stdout.log"
-  fi
-  if [ "$RUNS" != results/runs/v1 ]; then
-    mkdir -p "results/runs/v1/$name"
-    cp "$out/config.json" "$out/metrics.csv" "$out/train_log.csv" "results/runs/v1/$name/"
-    if [ -f "$out/stdout.log" ]; then cp "$out/stdout.log" "results/runs/v1/$name/"; fi
-  fi
-  rm -rf "results/policies/v1/$name"
-  cp -r "$out/policy" "results/policies/v1/$name"
+  bash scripts/train_and_ship.sh v1 "$RUNS" "$name" --algo "$algo" --backbone separate
   python eval.py --episodes 3000 --env all-v1 --algos "$algo" --policies "results/policies/v1/$name" \
     --out "results/eval/v1_separate_$algo"
   python scripts/census.py --policies "results/policies/v1/$name" --algos "$algo" --env static3-v1 training-v1 \

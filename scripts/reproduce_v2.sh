@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# World v2's main comparison (the study on world v2, part 1): TAO-TD3, TD3 and SAC (paper settings,
+# shared backbone, float32, as on v0 and v1), 10 seeds x 10,000 episodes each on training-v2, then
+# the 3,000-episode Monte Carlo on the five v2 scenarios (each level planned, SPL, the goal rate
+# among solvable episodes and the map-aware reference) and the collision/timeout census, into results/:
+#   bash scripts/reproduce_v2.sh [RUNS_DIR]
+# RUNS_DIR (default results/runs/v2) receives the runs with their checkpoints; only config.json,
+# metrics.csv, train_log.csv and stdout.log are copied to results/runs/v2/<algo>/, the policies to
+# results/policies/v2/<algo>/. Resumable: rerunning continues an interrupted run. Settings (v1's
+# world settings and the paper's hyperparameters, train.py's defaults) fixed and committed before
+# any v2 training: world v2 became the default in 599eb9d, 2026-12-22. TD3 runs first (the shortest).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUNS=${1:-results/runs/v2}
+
+for algo in td3 sac tao_td3; do
+  bash scripts/train_and_ship.sh v2 "$RUNS" "$algo" --algo "$algo"
+done
+
+python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac --policies results/policies/v2 --out results/eval/v2
+python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac --env static3-v2 training-v2 \
+  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
+python scripts/report_tables.py --eval results/eval/v2/eval.json \
+  --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac > results/tables_v2.md
