@@ -81,8 +81,9 @@ def _wrap(a):
     return jnp.pi - jnp.mod(jnp.pi - a, 2.0 * jnp.pi)
 
 
-def _waypoint(plan: Plan, pos, yaw, c_p, params, safety, index=None):
-    """The best certified waypoint from `pos` -> (point (2,), cost (), found () bool, distance ()).
+def _candidates(plan: Plan, pos, yaw, params, index=None):
+    """The waypoints in reach of `pos`: the `WINDOW` nodes around it and the goal -> a dict of
+    arrays (P,): their points (P, 2), base cost, cost with the turn, exact clearance, distance.
     `plan` is one level's, or with `index` a stack of plans (leading axis) and which one to read."""
     n, K = plan.nodes, WINDOW
     h = planning.spacing(params, n)
@@ -105,14 +106,20 @@ def _waypoint(plan: Plan, pos, yaw, c_p, params, safety, index=None):
     delta = pts - pos
     d = jnp.linalg.norm(delta, axis=-1)
     is_goal = jnp.arange(pts.shape[0]) == pts.shape[0] - 1
-    certified = d < c_p + c_q - 2.0 * (params.uav_radius + safety)
     turn = jnp.abs(_wrap(jnp.arctan2(delta[:, 1], delta[:, 0]) - yaw))
     base = jnp.where(is_goal, jnp.maximum(d - params.goal_radius, 0.0), d + to_go)
     # The goal counts only where the level has a plan: no plan, no goal either.
-    usable = certified & jnp.isfinite(to_go) & (jnp.isfinite(start_cost) | ~is_goal)
-    cost = jnp.where(usable, base + TURN_COST * turn, jnp.inf)
+    usable = jnp.isfinite(to_go) & (jnp.isfinite(start_cost) | ~is_goal)
+    return dict(pts=pts, base=base, cost=jnp.where(usable, base + TURN_COST * turn, jnp.inf), c_q=c_q, d=d)
+
+
+def _pick(cands: dict, c_p, params, safety):
+    """The cheapest of `_candidates` joined to the UAV (clearance `c_p`) by a segment certified with
+    `safety` to spare -> (point (2,), cost (), found () bool, distance ())."""
+    certified = cands["d"] < c_p + cands["c_q"] - 2.0 * (params.uav_radius + safety)
+    cost = jnp.where(certified, cands["cost"], jnp.inf)
     k = jnp.argmin(cost)
-    return pts[k], base[k], jnp.isfinite(cost[k]), d[k]
+    return cands["pts"][k], cands["base"][k], jnp.isfinite(cost[k]), cands["d"][k]
 
 
 def plan(level, params, margin: float = MARGIN, nodes: int = planning.NODES) -> Plan:
@@ -130,7 +137,7 @@ def plan(level, params, margin: float = MARGIN, nodes: int = planning.NODES) -> 
     def with_field(field, used):
         p = Plan(field=pad(field), clear=clear, goal=level.goal, goal_clear=goal_clear,
                  margin=jnp.asarray(used, jnp.float32), start_cost=jnp.float32(0.0))
-        _, cost, found, _ = _waypoint(p, level.start, level.yaw, c_s, params, SAFETY)
+        _, cost, found, _ = _pick(_candidates(p, level.start, level.yaw, params), c_s, params, SAFETY)
         return p.replace(start_cost=jnp.where(found, cost, jnp.inf))
 
     def planned():
@@ -149,9 +156,10 @@ def act(plan: Plan, state, params, index=None) -> jax.Array:
     or a stack of plans and the `index` of the level's (cheaper than gathering a whole plan per step)."""
     pos, yaw = state.pos, state.yaw
     c_p = planning.clearance(state, params, pos[None])[0]
-    target, _, found, dist = _waypoint(plan, pos, yaw, c_p, params, SAFETY, index)
+    cands = _candidates(plan, pos, yaw, params, index)
+    target, _, found, dist = _pick(cands, c_p, params, SAFETY)
     # Lost (no waypoint certified with SAFETY to spare, e.g. pushed near an obstacle): take any clear one.
-    loose = _waypoint(plan, pos, yaw, c_p, params, 0.0, index)
+    loose = _pick(cands, c_p, params, 0.0)
     target = jnp.where(found, target, loose[0])
     dist = jnp.where(found, dist, loose[3])
     found = found | loose[2]

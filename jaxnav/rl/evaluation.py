@@ -261,35 +261,51 @@ def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: 
 
 @functools.partial(jax.jit, static_argnames=("env", "slots"))
 def _stream_reference(env, params, keys, levels, plans, slots):
-    """`stream_episodes` for the reference: `slots` episodes at a time, a slot taking the next
-    episode as soon as its own ends; each slot reads its level's plan by index."""
+    """`stream_episodes` for the reference: each slot acts on its state and reads its level's
+    plan by index."""
+    E = keys.shape[0]
+    starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=slots)
+    act = jax.vmap(lambda state, i: reference.act(plans, state, params, index=i))
+    return _stream_slots(env, params, keys, starts, slots, lambda obs0: {},
+                         lambda slot, keys: act(slot["state"], jnp.minimum(slot["idx"], E - 1)),
+                         lambda slot, obs: {})
+
+
+def _stream_slots(env, params, keys, starts, slots: int, memory, act, remember) -> dict:
+    """The slot loop of `stream_episodes` for any actor: episodes of `keys` (E, 2) from `starts`
+    ((obs, state) of each, (E, ...)), `slots` at a time, each slot starting the next episode as
+    soon as its own ends -> per-episode metrics, arrays (E,).
+    memory(obs0 (S, obs_dim)) -> what a slot carries besides its state (a dict, (S, ...));
+    act(slot, keys (S, 2)) -> actions (S, 2), slot holding state, idx and memory's fields;
+    remember(slot, obs (S, obs_dim)) -> those fields after a step."""
     E, S = keys.shape[0], slots
     split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
-    starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params)[1], levels, batch_size=S)
 
-    def start(idx):
-        i = jnp.minimum(idx, E - 1)
-        return dict(state=jax.tree.map(lambda a: a[i], starts), key=split[i, 1], idx=idx,
+    def start(idx):  # (S,) episode indices -> fresh slots
+        obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
+        return dict(state=state, **memory(obs0), key=split[jnp.minimum(idx, E - 1), 1], idx=idx,
                     length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
 
     out = dict(goal=jnp.zeros(E + 1, bool), collision=jnp.zeros(E + 1, bool),
                length=jnp.zeros(E + 1, jnp.int32), path_length=jnp.zeros(E + 1), ret=jnp.zeros(E + 1))
-    act = jax.vmap(lambda state, i: reference.act(plans, state, params, index=i))
 
     def step(carry):
         slot, out, next_idx = carry
-        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])
-        action = act(slot["state"], jnp.minimum(slot["idx"], E - 1))
-        _, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(chain[:, 2], slot["state"], action, params)
+        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2)
+        action = act(slot, chain[:, 1])
+        obs, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
+            chain[:, 2], slot["state"], action, params)
         length, ret = slot["length"] + 1, slot["ret"] + reward
         path = slot["path"] + jnp.linalg.norm(new.pos - slot["state"].pos, axis=-1)
         ended = done & (slot["idx"] < E)
-        dest = jnp.where(ended, slot["idx"], E)
-        out = dict(goal=out["goal"].at[dest].set(info["goal"]), collision=out["collision"].at[dest].set(info["collision"]),
+        dest = jnp.where(ended, slot["idx"], E)  # row E collects what is not an ended episode
+        out = dict(goal=out["goal"].at[dest].set(info["goal"]),
+                   collision=out["collision"].at[dest].set(info["collision"]),
                    length=out["length"].at[dest].set(length), path_length=out["path_length"].at[dest].set(path),
                    ret=out["ret"].at[dest].set(ret))
+        # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
         idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
-        going = dict(state=new, key=chain[:, 0], idx=idx, length=length, ret=ret, path=path)
+        going = dict(state=new, **remember(slot, obs), key=chain[:, 0], idx=idx, length=length, ret=ret, path=path)
         pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
         return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
 
@@ -379,45 +395,17 @@ def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
     E = keys.shape[0]
     S = min(slots, E)
     policy = tao.as_window_policy(policy)
-    split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
     if levels is None:
-        starts = jax.lax.map(lambda k: env.reset_env(k, params), split[:, 0], batch_size=S)  # (E, ...)
+        reset_keys = jax.vmap(jax.random.split)(keys)[:, 0]  # as `rollouts`: the key's first half resets
+        starts = jax.lax.map(lambda k: env.reset_env(k, params), reset_keys, batch_size=S)  # (E, ...)
     else:
         starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=S)
-
-    def start(idx):  # (S,) episode indices -> fresh slots
-        obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
-        return dict(state=state, window=jax.vmap(lambda o: tao.init_window(policy.row(o), history))(obs0),
-                    key=split[jnp.minimum(idx, E - 1), 1], idx=idx,
-                    length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
-
-    out = dict(goal=jnp.zeros(E + 1, bool), collision=jnp.zeros(E + 1, bool),
-               length=jnp.zeros(E + 1, jnp.int32), path_length=jnp.zeros(E + 1), ret=jnp.zeros(E + 1))
-
-    def step(carry):
-        slot, out, next_idx = carry
-        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2)
-        action = jax.vmap(policy.act)(slot["window"], chain[:, 1])
-        obs, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
-            chain[:, 2], slot["state"], action, params)
-        length, ret = slot["length"] + 1, slot["ret"] + reward
-        path = slot["path"] + jnp.linalg.norm(new.pos - slot["state"].pos, axis=-1)
-        ended = done & (slot["idx"] < E)
-        dest = jnp.where(ended, slot["idx"], E)  # row E collects what is not an ended episode
-        out = dict(goal=out["goal"].at[dest].set(info["goal"]),
-                   collision=out["collision"].at[dest].set(info["collision"]),
-                   length=out["length"].at[dest].set(length), path_length=out["path_length"].at[dest].set(path),
-                   ret=out["ret"].at[dest].set(ret))
-        # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
-        idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
-        going = dict(state=new, window=jax.vmap(lambda w, o: tao.push_window(w, policy.row(o)))(slot["window"], obs), key=chain[:, 0],
-                     idx=idx, length=length, ret=ret, path=path)
-        pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
-        return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
-
-    carry = (start(jnp.arange(S)), out, jnp.int32(S))
-    _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["idx"] < E), step, carry)
-    return _outcomes(*(out[k][:E] for k in ("goal", "collision", "length", "path_length", "ret")))
+    rows = jax.vmap(policy.row)
+    return _stream_slots(
+        env, params, keys, starts, S,
+        lambda obs0: dict(window=jax.vmap(lambda r: tao.init_window(r, history))(rows(obs0))),
+        lambda slot, keys: jax.vmap(policy.act)(slot["window"], keys),
+        lambda slot, obs: dict(window=jax.vmap(tao.push_window)(slot["window"], rows(obs))))
 
 
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
