@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=10, help="seeds trained together under vmap (paper: 10)")
     p.add_argument("--episodes", type=int, default=10_000, help="episodes per seed (paper: 10,000)")
     p.add_argument("--env", default="training", help="training scenario (Table I), with its world version (training-v0, "
-                   "training-v1); a bare name means the latest version (default: training, i.e. training-v1)")
+                   "training-v1, training-v2); a bare name means the latest version (default: training, i.e. training-v2)")
     p.add_argument("--out", default=None, help="run folder (default results/runs/ALGO-TIMESTAMP)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--eval-every", type=int, default=100, help="episodes between evaluations (paper: 100)")
