@@ -110,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--levels", nargs="+", default=None, metavar="FILE",
                    help="level files (scripts/save_levels.py): evaluate on their maps, each file's scenario, "
                         "instead of --env; step noise still from --seed")
-    p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS), help="algorithms to evaluate")
+    p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS),
+                   help=f"algorithms to evaluate (allowed: {', '.join(agents.ALGORITHMS)})")
     p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder (of a sweep: each "
                    "configuration, named ALGO LABEL), or folder of them per algorithm")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")

@@ -48,7 +48,9 @@ def _parse_sweep(items: list[str] | None) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"], help="algorithm (default: tao_td3; all: the three in turn)")
+    p.add_argument("--algo", default="tao_td3", choices=[*agents.ALGORITHMS, "all"],
+                   help="algorithm (default: tao_td3; all: the paper's three in turn, " + ", ".join(agents.PAPER_ALGORITHMS)
+                        + "; td3_stacked: TD3 on the flattened window of --history observations, ours)")
     p.add_argument("--seeds", type=int, default=10, help="seeds trained together under vmap (paper: 10)")
     p.add_argument("--episodes", type=int, default=10_000, help="episodes per seed (paper: 10,000)")
     p.add_argument("--env", default="training", help="training scenario (Table I), with its world version (training-v0, "
@@ -85,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return distributed.exit_code(2)
     overrides = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
-    algos = list(agents.ALGORITHMS) if args.algo == "all" else [args.algo]
+    algos = list(agents.PAPER_ALGORITHMS) if args.algo == "all" else [args.algo]
     stamp = time.strftime("%Y%m%d-%H%M%S")
     runs = []
     try:  # every run's settings are checked before the first one trains

@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", default=os.path.join("results", "policies"),
                    help="policy folder, run folder, or folder of them per algorithm")
-    p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS))
+    p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS))
     p.add_argument("--env", nargs="+", default=["static3"],
                    help="scenarios; bare: the policy's world; versioned (static3-v0); all / all-v0 / all-v1 / all-v2")
     p.add_argument("--episodes", type=int, default=1000)

@@ -37,8 +37,9 @@ def main() -> None:
     p.add_argument("--out", default=None, help="JSON of the results")
     args = p.parse_args()
     hp, params, meta = evaluation.load_policies(args.policies)
-    if not hp.recurrent:
-        sys.exit(f"error: {args.policies} holds {hp.algorithm} policies; the ablation needs a recurrent one")
+    if hp.replay_history < 2:
+        sys.exit(f"error: {args.policies} holds {hp.algorithm} policies with a window of {hp.replay_history}; "
+                 "the ablation needs one that reads a window (tao_td3 or td3_stacked, --history >= 2)")
     bad = [k for k in args.keep if not 1 <= k <= hp.history]
     if bad or args.episodes < 1:
         sys.exit(f"error: --keep must lie in [1, {hp.history}] (got {bad}) and --episodes >= 1")

@@ -50,7 +50,7 @@ def record(env, params, hp, one, key):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", default=os.path.join("results", "policies"))
-    p.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS))
+    p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS))
     p.add_argument("--env", default="static2")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy-seed", type=int, default=0)

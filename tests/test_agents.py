@@ -81,6 +81,9 @@ def test_paper_defaults():
     assert hp.target_entropy_value == -2.0 and hp.log_std_min == math.log(1e-3)
     assert (hp.feature_sizes, hp.lstm_size, hp.head_sizes) == ((128, 64), 64, (400, 300))
     assert hp.replay_history == 20 and agents.HParams(algorithm="td3").replay_history == 1
+    assert agents.HParams(algorithm="td3_stacked").replay_history == 20
+    assert agents.PAPER_ALGORITHMS == ("tao_td3", "td3", "sac")  # `--algo all`, eval.py's default
+    assert set(agents.ALGORITHMS) - set(agents.PAPER_ALGORITHMS) == {"td3_stacked"}
     # The continuous settings are the pytree's leaves (sweeps trace them); the rest is structure.
     names = [str(k[0]) for k, _ in jax.tree_util.tree_flatten_with_path(hp)[0]]
     assert names == [f".{n}" for n in agents.TUNABLE if n != "target_entropy"]  # None: no leaf
@@ -195,7 +198,7 @@ def _cue_score(hp, state):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algorithm,learns", [("tao_td3", True), ("td3", False)])
+@pytest.mark.parametrize("algorithm,learns", [("tao_td3", True), ("td3", False), ("td3_stacked", True)])
 def test_memory_probe(algorithm, learns):
     hp = agents.HParams(algorithm=algorithm, obs_dim=CUE_D, history=8, replay_capacity=2000,
                         batch_size=32, actor_lr=1e-3, critic_lr=1e-3, **SMALL)
@@ -335,7 +338,7 @@ def test_sac_soft_target_and_temperature_step():
     assert "actor" not in stepped.target_params
 
 
-@pytest.mark.parametrize("algorithm", ["tao_td3", "td3", "sac"])
+@pytest.mark.parametrize("algorithm", ["tao_td3", "td3", "sac", "td3_stacked"])
 def test_act(algorithm):
     hp = small_hp(algorithm=algorithm, exploration_std=0.15)
     state = INIT(jax.random.PRNGKey(0), hp)
@@ -360,15 +363,20 @@ def test_act(algorithm):
         # traced explore flag works too
         traced = jax.jit(lambda e: agents.act(state.params, window, keys[0], e, hp))
         np.testing.assert_allclose(traced(True), explore[0], rtol=1e-6)
-    # feed-forward agents read only the last row
-    if algorithm != "tao_td3":
+    # TD3 and SAC read only the last row; the agents with memory read the oldest too
+    older = window.at[0].set(1.0 - window[0])
+    moved = agents.act(state.params, older, keys[0], False, hp)
+    if algorithm in ("td3", "sac"):
         last = agents.act(state.params, window[-1:], keys[0], False, hp)
         np.testing.assert_allclose(last, det[0], rtol=1e-6)
+        np.testing.assert_array_equal(moved, det[0])
+    else:
+        assert float(jnp.max(jnp.abs(moved - det[0]))) > 1e-5
 
 
 @pytest.mark.parametrize("algorithm,backbone,precision", [
     ("tao_td3", "shared", "float32"), ("tao_td3", "separate", "float32"), ("td3", "shared", "float32"),
-    ("sac", "separate", "float32"), ("tao_td3", "shared", "bfloat16")])
+    ("sac", "separate", "float32"), ("tao_td3", "shared", "bfloat16"), ("td3_stacked", "shared", "float32")])
 @pytest.mark.slow
 def test_window_policy_acts_as_the_networks_on_observation_windows(algorithm, backbone, precision):
     # The reference is the update path's forward (flax's Backbone on whole observation windows,

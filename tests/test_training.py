@@ -30,7 +30,7 @@ def tiny_trainer(algo):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", agents.ALGORITHMS)
+@pytest.mark.parametrize("algo", agents.PAPER_ALGORITHMS)  # td3_stacked: the loop is TD3's (its probe is test_agents')
 def test_short_vmapped_runs_are_finite_sane_and_equal_single_seeds(algo):
     tr = tiny_trainer(algo)
     keys = jax.random.split(jax.random.PRNGKey(0), 3)

@@ -9,6 +9,9 @@ Every network input is a window ``(B, H, obs_dim)``, oldest row first (``jaxnav.
 * ``Backbone(recurrent=False)`` (TD3, SAC baselines): the same 128-64 feature MLP on the
   **last row** of the window (the current observation), no LSTM. Any ``H >= 1`` works; the
   replay samples feed-forward batches with ``H = 1`` so nothing older is gathered.
+* ``Backbone(recurrent=False, stacked=True)`` (the stacked-window TD3, ours: memory without
+  recurrence): the same feature MLP on the whole window flattened, ``(B, H * obs_dim)``, oldest
+  row first; its first layer is the only one whose size depends on ``H``.
 * ``DeterministicActor``: MLP 400-300 on ``h``, then ``tanh`` -> ``(B, action_dim)``.
 * ``GaussianActor`` (SAC): MLP 400-300 -> mean and log-std ``(B, action_dim)`` each, log-std
   clipped to ``[log 1e-3, 2]``; actions are ``tanh`` of a Gaussian sample, see
@@ -260,7 +263,8 @@ lstm_final_state.defvjp(_lstm_fwd, _lstm_bwd)
 class Backbone(nn.Module):
     """Feature extractor: window ``(B, H, obs_dim)`` -> feature ``h`` ``(B, F)``.
 
-    ``F = lstm_size`` if ``recurrent`` else ``feature_sizes[-1]``.
+    ``F = lstm_size`` if ``recurrent`` else ``feature_sizes[-1]``. ``stacked`` (feed-forward
+    only): the feature MLP reads the flattened window ``(B, H * obs_dim)`` instead of its last row.
     """
 
     recurrent: bool = True
@@ -268,12 +272,17 @@ class Backbone(nn.Module):
     lstm_size: int = 64
     negative_slope: float = 0.01
     precision: str = "float32"
+    stacked: bool = False
 
     @nn.compact
     def __call__(self, window: jax.Array) -> jax.Array:
         if window.ndim != 3:
             raise ValueError(f"window must be (B, H, obs_dim), got shape {window.shape}")
+        if self.recurrent and self.stacked:
+            raise ValueError("a Backbone is recurrent or stacked, not both")
         mlp = MLP(self.feature_sizes, None, self.negative_slope, self.precision, name="feature_mlp")
+        if self.stacked:
+            return mlp(window.reshape(window.shape[0], -1))  # (B, H * obs_dim), oldest row first
         if not self.recurrent:
             return mlp(window[:, -1, :])  # current observation only
         b, h, d = window.shape
@@ -303,7 +312,7 @@ def lstm_kernels(lstm_params: dict) -> Tuple[jax.Array, jax.Array, jax.Array]:
 
 def backbone_row(backbone: Backbone, variables: dict, obs: jax.Array) -> jax.Array:
     """One observation ``(obs_dim,)`` -> its row of the acting window: the observation itself for
-    a feed-forward backbone; for the recurrent one, the LSTM's input projection of its features
+    a feed-forward backbone (stacked or not); for the recurrent one, the LSTM's input projection of its features
     ``(4 * lstm_size,)`` (in bf16, with the bias folded in, as ``BF16LSTM`` does)."""
     if not backbone.recurrent:
         return obs

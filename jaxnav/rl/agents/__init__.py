@@ -1,10 +1,10 @@
-"""TAO-TD3, TD3 and SAC: pure, jittable, vmappable agent functions.
+"""TAO-TD3, TD3 and SAC (and the stacked-window TD3): pure, jittable, vmappable agent functions.
 
 Public API (``hp`` is an ``HParams``: closed over or static, its settings are constants; its
 ``TUNABLE`` continuous settings are pytree leaves, so ``stack_hparams`` of several settings vmaps
 them beside the seeds, e.g. ``jax.vmap(update, (0, 0, 0, 0))(states, bufs, keys, stacked)``)::
 
-    hp = HParams(algorithm="tao_td3")            # or "td3", "sac"; paper defaults
+    hp = HParams(algorithm="tao_td3")            # or "td3", "sac", "td3_stacked"; paper defaults
     state = init(key, hp)                         # AgentState; jax.vmap(init, (0, None))(keys, hp)
     buf = init_replay(hp)                         # jaxnav.rl.replay.ReplayState
     buf = jaxnav.rl.replay.add_episode(buf, obs, actions, rewards, terminated, length)
@@ -14,8 +14,9 @@ them beside the seeds, e.g. ``jax.vmap(update, (0, 0, 0, 0))(states, bufs, keys,
     a = act(state.params, window, key, explore, hp)      # window (H, obs_dim) -> (2,) in [-1, 1]
     pi = window_policy(state.params, explore, hp)        # the same, acting step by step (tao.WindowPolicy)
 
-Feed-forward agents read the last row of any window; ``hp.replay_history`` (1 for them) is
-the window length their updates sample from the replay.
+Feed-forward agents read the last row of any window, the stacked TD3 the whole window
+flattened; ``hp.replay_history`` (1 for TD3 and SAC, ``history`` for TAO-TD3 and the stacked TD3)
+is the window length their updates sample from the replay.
 """
 
 from __future__ import annotations
@@ -27,10 +28,10 @@ import jax.numpy as jnp
 
 from jaxnav.rl import replay, tao
 from jaxnav.rl.agents import common, sac, td3
-from jaxnav.rl.agents.common import ALGORITHMS, BACKBONES, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
+from jaxnav.rl.agents.common import ALGORITHMS, BACKBONES, PAPER_ALGORITHMS, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
 
 __all__ = [
-    "ALGORITHMS", "BACKBONES", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams", "stack_hparams", "init", "init_replay", "update",
+    "ALGORITHMS", "BACKBONES", "PAPER_ALGORITHMS", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams", "stack_hparams", "init", "init_replay", "update",
     "maybe_update", "can_update", "act", "window_policy", "empty_metrics", "common", "td3", "sac",
 ]
 
@@ -128,7 +129,7 @@ def act(params: dict, window: jax.Array, key: jax.Array, explore, hp: HParams) -
 
     ``explore`` (Python or traced bool): TD3/TAO-TD3 add ``clip(N(0, 0.15), -0.5, 0.5)`` then
     clip to ``[-1, 1]``; SAC samples its policy. Otherwise the deterministic action (SAC:
-    ``tanh(mean)``). Feed-forward agents use the last row of the window. ``jax.vmap`` it for
+    ``tanh(mean)``). TD3 and SAC use the last row of the window, the stacked TD3 all of it. ``jax.vmap`` it for
     batches of windows. Acting step by step, ``window_policy`` gives the same actions for less.
     """
     rows = jax.vmap(lambda obs: common.window_row(params, obs, hp))(window)

@@ -16,7 +16,9 @@ Backbone sharing (``HParams.backbone``):
 * ``"separate"``: the actor owns its own backbone (and target copy), trained by the actor loss.
 
 The same setting applies to the feed-forward baselines, whose "backbone" is the 128-64
-feature MLP, so the LSTM window is the only difference between TD3 and TAO-TD3.
+feature MLP, so the LSTM window is the only difference between TD3 and TAO-TD3; the stacked
+TD3's feature MLP reads the flattened window (first layer ``H * obs_dim`` wide): TAO-TD3's
+window and replay, without the LSTM.
 """
 
 from __future__ import annotations
@@ -33,7 +35,10 @@ from flax import struct
 
 from jaxnav.rl import networks
 
-ALGORITHMS = ("tao_td3", "td3", "sac")
+PAPER_ALGORITHMS = ("tao_td3", "td3", "sac")  # `train.py --algo all`, eval.py's default
+# td3_stacked (ours, opt-in): TD3 whose feature MLP reads the whole TAO window flattened,
+# memory without recurrence, the baseline that tells the LSTM's share from the window's.
+ALGORITHMS = PAPER_ALGORITHMS + ("td3_stacked",)
 BACKBONES = ("shared", "separate")
 
 
@@ -61,7 +66,8 @@ class HParams:
     are made, e.g. by ``stack_hparams``).
     """
 
-    algorithm: str = _static("tao_td3", "'tao_td3' | 'td3' | 'sac'")
+    algorithm: str = _static("tao_td3", "'tao_td3' | 'td3' | 'sac' (the paper's), or 'td3_stacked': TD3 on the "
+                             "flattened H-observation window (ours)")
     backbone: str = _static("shared", "'shared': one backbone trained by the critic, the actor reads it through stop_gradient; 'separate': one each (ours, SPEC §6)")
     # --- sizes
     obs_dim: int = _static(23, "3 + B observation entries")
@@ -111,13 +117,19 @@ class HParams:
         return self.algorithm == "tao_td3"
 
     @property
+    def stacked(self) -> bool:
+        """True for the stacked-window TD3 (feature MLP on the flattened window)."""
+        return self.algorithm == "td3_stacked"
+
+    @property
     def is_sac(self) -> bool:
         return self.algorithm == "sac"
 
     @property
     def replay_history(self) -> int:
-        """Window length to sample from the replay: ``history`` for TAO-TD3, 1 otherwise."""
-        return self.history if self.recurrent else 1
+        """Window length to sample from the replay: ``history`` for the agents that read the
+        window (TAO-TD3, the stacked TD3), 1 for those that read the present observation."""
+        return self.history if self.recurrent or self.stacked else 1
 
     @property
     def policy_delay(self) -> int:
@@ -138,7 +150,7 @@ TUNABLE_BY_ALGORITHM = {
     "sac": ("actor_lr", "critic_lr", "weight_decay", "gamma", "tau", "alpha_lr", "target_entropy",
             "init_log_alpha"),
 }
-TUNABLE_BY_ALGORITHM["tao_td3"] = TUNABLE_BY_ALGORITHM["td3"]
+TUNABLE_BY_ALGORITHM["tao_td3"] = TUNABLE_BY_ALGORITHM["td3_stacked"] = TUNABLE_BY_ALGORITHM["td3"]
 
 
 def _unflatten(static, leaves) -> HParams:
@@ -267,7 +279,8 @@ class AgentState:
 # `precision` overrides hp.precision: parameters are made by the float32 modules in either
 # precision (the same tree, the same initial values; only the arithmetic differs).
 def backbone_module(hp: HParams, precision: str | None = None) -> networks.Backbone:
-    return networks.Backbone(hp.recurrent, hp.feature_sizes, hp.lstm_size, hp.negative_slope, precision or hp.precision)
+    return networks.Backbone(hp.recurrent, hp.feature_sizes, hp.lstm_size, hp.negative_slope, precision or hp.precision,
+                             stacked=hp.stacked)
 
 
 def actor_module(hp: HParams, precision: str | None = None):
