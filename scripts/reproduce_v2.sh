@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# World v2's main comparison (the study on world v2, part 1): TAO-TD3, TD3 and SAC (paper settings,
-# shared backbone, float32, as on v0 and v1), 10 seeds x 10,000 episodes each on training-v2, then
+# The study on world v2. Part 1, the main comparison: TAO-TD3, TD3 and SAC (paper settings, shared
+# backbone, float32, as on v0 and v1); part 2, the stacked-window TD3 and TAO-TD3 at H = 1. Each is
+# 10 seeds x 10,000 episodes on training-v2, then
 # the 3,000-episode Monte Carlo on the five v2 scenarios (each level planned, SPL, the goal rate
 # among solvable episodes and the map-aware reference) and the collision/timeout census, into results/:
 #   bash scripts/reproduce_v2.sh [RUNS_DIR]
@@ -16,9 +17,18 @@ RUNS=${1:-results/runs/v2}
 for algo in td3 sac tao_td3; do
   bash scripts/train_and_ship.sh v2 "$RUNS" "$algo" --algo "$algo"
 done
+# Part 2, the two memory baselines (settings fixed and committed in 45e4a5a, 2026-12-22, before
+# either trained): memory without recurrence (TD3 on the flattened 20-observation window) and
+# recurrence without memory (TAO-TD3's network and settings, a window of one observation).
+bash scripts/train_and_ship.sh v2 "$RUNS" td3_stacked --algo td3_stacked
+bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
 
-python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac --policies results/policies/v2 --out results/eval/v2
-python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac --env static3-v2 training-v2 \
+python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac td3_stacked --policies results/policies/v2 --out results/eval/v2
+# the same episodes (evaluation seed 0); its reference and levels are those of results/eval/v2
+python eval.py --episodes 3000 --env all-v2 --algos tao_td3 --policies results/policies/v2/tao_td3_h1 \
+  --out results/eval/v2_tao_td3_h1 --no-reference
+python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac td3_stacked --env static3-v2 training-v2 \
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
-python scripts/report_tables.py --eval results/eval/v2/eval.json \
-  --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac > results/tables_v2.md
+python scripts/report_tables.py --eval results/eval/v2/eval.json results/eval/v2_tao_td3_h1/eval.json \
+  --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac results/runs/v2/td3_stacked \
+  results/runs/v2/tao_td3_h1 > results/tables_v2.md
