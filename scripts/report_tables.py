@@ -10,6 +10,9 @@
 * the in-training evaluations in blocks of `--block` episodes, every run side by side. An
   evaluation's 30 maps depend only on its episode number, so all runs meet the same maps and the
   columns compare like with like (map-to-map difficulty moves every seed together);
+* still learning? per run, the least-squares slope of the goal and collision rates (means across
+  seeds) over its evaluations in the last `--trend` episodes, per 1,000 episodes, ± its 95%
+  interval from the residuals (clear of 0: the curve was still moving when training stopped);
 * wall-clock of each run, segment by segment, from the progress lines of its `stdout.log` (the
   output of train.py, copied beside the run's logs) where there is one;
 * latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
@@ -84,6 +87,33 @@ def run_rows(run: str) -> tuple[str, list[dict]]:
         return algo, list(csv.DictReader(f))
 
 
+def trend(rows: list[dict], span: int) -> dict | None:
+    """{metric: {"mean": slope, "ci95": half-width, "n": evaluations}} of the least-squares line
+    through the across-seed means of the evaluations in the last `span` episodes, per 1,000
+    episodes, with "episodes": (first, last) evaluation used; None for fewer than 3 there.
+
+    The interval comes from the line's residuals (t quantile, n - 2 degrees of freedom), not from
+    the spread of per-seed slopes: every seed meets the same 30 maps at an evaluation, so a hard
+    draw of maps moves all seeds (and all runs) together, and only the residuals see that noise.
+    It treats the evaluations as independent (the maps are; a slowly drifting policy makes the
+    interval a little narrow)."""
+    last = max(int(r["episode"]) for r in rows)
+    inside = [r for r in rows if int(r["episode"]) > last - span]
+    episodes = sorted({int(r["episode"]) for r in inside})
+    if len(episodes) < 3:
+        return None
+    from scipy import stats  # noqa: PLC0415  (scipy comes with jax)
+    x = np.array(episodes) / 1000.0
+    out = {"episodes": (episodes[0], episodes[-1])}
+    for metric in ("goal_rate", "collision_rate"):
+        y = np.array([np.mean([float(r[metric]) for r in inside if int(r["episode"]) == e]) for e in episodes])
+        slope, intercept = np.polyfit(x, y, 1)
+        residual = y - (slope * x + intercept)
+        se = np.sqrt(residual @ residual / (len(x) - 2) / np.sum((x - x.mean()) ** 2))
+        out[metric] = {"mean": float(slope), "ci95": float(stats.t.ppf(0.975, len(x) - 2) * se), "n": len(x)}
+    return out
+
+
 def blocks(rows: list[dict], size: int) -> dict[int, tuple[float, float, int]]:
     """{block end: (goal rate, collision rate, last episode in the block)}, averaged over seeds and
     the evaluations in (end - size, end]."""
@@ -142,9 +172,10 @@ def main() -> None:
     ap.add_argument("--runs", nargs="*", default=[], help="run folders (metrics.csv, config.json)")
     ap.add_argument("--last", type=int, default=5, help="in-training evaluations averaged for 'end of training'")
     ap.add_argument("--block", type=int, default=1000, help="episodes per block of the side-by-side table")
+    ap.add_argument("--trend", type=int, default=2000, help="last episodes of each run whose slope is fitted")
     args = ap.parse_args()
-    if args.last < 1 or args.block < 1:
-        ap.error(f"--last and --block must be >= 1, got {args.last} and {args.block}")
+    if args.last < 1 or args.block < 1 or args.trend < 1:
+        ap.error(f"--last, --block and --trend must be >= 1, got {args.last}, {args.block} and {args.trend}")
 
     if args.runs:
         print(f"### End of training (last {args.last} evaluations, 30 maps each)\n")
@@ -167,6 +198,16 @@ def main() -> None:
             cells = [f"{t[end][0]:.3f} / {t[end][1]:.3f}" + ("" if t[end][2] == end else f" (to {t[end][2]})")
                      if end in t else "–" for t in table]
             print(f"| {end - args.block + 1}–{end} | " + " | ".join(cells) + " |")
+        print()
+        print(f"### Still learning? Slope over the last {args.trend} episodes (per 1,000 episodes, of the "
+              "means across seeds, ± 95% interval from the line's residuals)\n")
+        print("| algorithm | evaluations | goal rate slope | collision rate slope |")
+        print("|---|---|---|---|")
+        for name, (_, rows) in zip(names, runs.values()):
+            t = trend(rows, args.trend)
+            print(f"| {name} | fewer than 3 | – | – |" if t is None else
+                  f"| {name} | {t['episodes'][0]}–{t['episodes'][1]} | {fmt(t['goal_rate'], 3)} | "
+                  f"{fmt(t['collision_rate'], 3)} |")
         print()
         logs = {run: os.path.join(run, "stdout.log") for run in args.runs}
         logs = {run: wall_clock(log) for run, log in logs.items() if os.path.exists(log)}

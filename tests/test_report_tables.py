@@ -73,6 +73,34 @@ def test_end_of_training_averages_the_last_evaluations(tmp_path):
     assert f"| 201–400 | {last:.3f} / {1 - last:.3f} (to 300) |" in text
 
 
+def test_trend_is_the_per_seed_slope_over_the_last_episodes(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"algorithm": "td3"}))
+    slopes = np.array([0.02, 0.04, 0.09])  # per 1,000 episodes; flat before episode 1,000
+    with open(run / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["episode", "seed", "goal_rate", "collision_rate", "timeout_rate"])
+        w.writeheader()
+        for episode in range(100, 3001, 100):
+            for seed, k in enumerate(slopes):
+                g = 0.3 + k * max(episode - 1000, 0) / 1000 + (0.01 if episode % 200 else -0.01)
+                c = 0.1 + 0.005 * episode / 1000  # the same slope for every seed, exactly
+                w.writerow({"episode": episode, "seed": seed, "goal_rate": g, "collision_rate": c,
+                            "timeout_rate": 1 - g - c})
+    text = _run("--runs", str(run), "--trend", "2000")
+    row = next(line for line in text.split("Still learning?")[1].splitlines() if line.startswith("| td3 |"))
+    # the line through the seed means: slope mean(slopes), residuals the alternating ±0.01
+    x = np.arange(1100, 3001, 100) / 1000
+    y = 0.3 + slopes.mean() * (x - 1) + np.where(np.arange(1100, 3001, 100) % 200, 0.01, -0.01)
+    design = np.stack([x, np.ones_like(x)], 1)
+    (b, a), res = np.linalg.lstsq(design, y, rcond=None)[:2]
+    assert abs(b - slopes.mean()) < 0.002
+    from scipy import stats
+    half = stats.t.ppf(0.975, len(x) - 2) * np.sqrt(res[0] / (len(x) - 2) / np.sum((x - x.mean()) ** 2))
+    assert 0.001 < half < 0.05
+    assert row == f"| td3 | 1100–3000 | {b:.3f} ± {half:.3f} | 0.005 ± 0.000 |", row
+
+
 def test_wall_clock_per_uninterrupted_stretch(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
@@ -88,6 +116,7 @@ def test_wall_clock_per_uninterrupted_stretch(tmp_path):
     assert "| run | 0–200 | 3.3 | 1 |" in text  # 200 episodes at 1 ep/s
     assert "| run | 200–300 | 0.8 | 2 |" in text
     assert "| run | **total** | **4.2** | |" in text
+    assert "| sac | fewer than 3 | – | – |" in text  # one evaluation: no slope
 
 
 def test_several_eval_files_side_by_side(tmp_path):
