@@ -15,7 +15,11 @@ algorithms) the same way, scenario by scenario, from their per-seed rates:
     python scripts/compare_runs.py results/eval/eval.json:sac results/eval/separate_sac/eval.json
 
 Both must come from the same episodes (count and evaluation seed), so that the difference is the
-policies'. A report from before world versions names v0 scenarios bare; they are read as v0. Where
+policies'. Several B files (one agent against each of several others) give one table, a column
+`B − A` per B:
+
+    python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2/eval.json:td3 \
+        results/eval/v2/eval.json:sac results/eval/v2/eval.json:td3_stacked A report from before world versions names v0 scenarios bare; they are read as v0. Where
 both files have them (eval.py since levels are planned), SPL and the goal rate among the solvable
 episodes are compared too.
 """
@@ -77,44 +81,74 @@ def monte_carlo(spec: str) -> tuple[dict, str, dict]:
     return report, algo, rates
 
 
-def compare_monte_carlo(spec_a: str, spec_b: str) -> None:
-    (ra, algo_a, a), (rb, algo_b, b) = monte_carlo(spec_a), monte_carlo(spec_b)
-    for key in ("episodes", "seed"):
-        if ra[key] != rb[key]:
-            raise SystemExit(f"the evaluations differ: {key} {ra[key]} against {rb[key]} (not the same episodes)")
-    scenarios = [env for env in a if env in b]
+def compare_monte_carlo(spec_a: str, *specs_b: str) -> None:
+    """A against each B, scenario by scenario: one `B − A` column per B (Welch 95%)."""
+    ra, algo_a, a = monte_carlo(spec_a)
+    others = [monte_carlo(spec) for spec in specs_b]
+    for spec, (rb, _, _) in zip(specs_b, others):
+        for key in ("episodes", "seed"):
+            if ra[key] != rb[key]:
+                raise SystemExit(f"the evaluations differ: {key} {ra[key]} against {rb[key]} ({spec}; not the same episodes)")
+    scenarios = [env for env in a if all(env in b for _, _, b in others)]
     if not scenarios:
-        raise SystemExit(f"no scenario in common: {', '.join(a)} against {', '.join(b)}")
+        raise SystemExit(f"no scenario in common: {', '.join(a)} against " + "; ".join(', '.join(b) for _, _, b in others))
     print(f"Monte Carlo, {ra['episodes']} episodes per scenario (evaluation seed {ra['seed']}), "
           "mean across seeds ± 95% interval")
-    print(f"A: {algo_a} ({spec_a}); B: {algo_b} ({spec_b})")
-    print("| scenario | metric | A | B | B − A (Welch 95%) |")
-    print("|---|---|---|---|---|")
+    if len(others) == 1:
+        algo_b, b = others[0][1], others[0][2]
+        print(f"A: {algo_a} ({spec_a}); B: {algo_b} ({specs_b[0]})")
+        print("| scenario | metric | A | B | B − A (Welch 95%) |")
+        print("|---|---|---|---|---|")
+    else:
+        names = _names(specs_b, [algo for _, algo, _ in others])
+        print(f"A: {algo_a} ({spec_a}); " + "; ".join(f"{n}: {spec}" for n, spec in zip(names, specs_b)))
+        print("| scenario | metric | A | " + " | ".join(f"{n} − A (Welch 95%)" for n in names) + " |")
+        print("|---|---|---|" + "---|" * len(names))
     for env in scenarios:
-        planned = [m for m in ("spl", "goal_rate_solvable") if m in a[env] and m in b[env]]  # files since planning
+        planned = [m for m in ("spl", "goal_rate_solvable") if m in a[env] and all(m in b[env] for _, _, b in others)]
         for m in list(END_METRICS) + planned:
-            sa, sb = across_seeds(a[env][m]), across_seeds(b[env][m])
-            d, h = welch(a[env][m], b[env][m])
-            print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± "
-                  f"{sb['ci95']:.3f} (n={sb['n']}) | {d:+.3f} ± {h:.3f} |")
+            sa = across_seeds(a[env][m])
+            cells = []
+            for _, _, b in others:
+                d, h = welch(a[env][m], b[env][m])
+                cells.append(f"{d:+.3f} ± {h:.3f}")
+            if len(others) == 1:
+                sb = across_seeds(others[0][2][env][m])
+                print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± "
+                      f"{sb['ci95']:.3f} (n={sb['n']}) | {cells[0]} |")
+            else:
+                print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | " + " | ".join(cells) + " |")
+
+
+def _names(specs: tuple[str, ...], algos: list[str]) -> list[str]:
+    """The B columns' names: each one's algorithm, and where two Bs share one, its file's folder
+    (eval.py's files are all eval.json) or else the file's name."""
+    def where(spec):
+        path = os.path.abspath(eval_spec(spec)[0])
+        return os.path.basename(os.path.dirname(path)) if os.path.basename(path) == "eval.json" else \
+            os.path.splitext(os.path.basename(path))[0]
+    return [algo if algos.count(algo) < 2 else f"{algo} [{where(spec)}]" for spec, algo in zip(specs, algos)]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_a", help="run folder, or eval.json[:ALGO]")
-    parser.add_argument("run_b", help="the same kind as run_a")
+    parser.add_argument("run_b", nargs="+", help="the same kind as run_a; several eval.json files: A against each")
     parser.add_argument("--upto", type=int, help="last episode considered (both runs; runs only)")
     parser.add_argument("--last", type=int, default=10, help="evaluations averaged per seed (runs only)")
     parser.add_argument("--blocks", action="store_true",
                         help="every block of --last evaluations up to --upto, not only the last (runs only)")
     args = parser.parse_args()
-    evals = [eval_spec(a)[0].endswith(".json") for a in (args.run_a, args.run_b)]
+    evals = [eval_spec(a)[0].endswith(".json") for a in (args.run_a, *args.run_b)]
     if any(evals):
         if not all(evals):
             parser.error("compare two run folders or two eval.json files, not one of each")
         if args.upto is not None:
             parser.error("--upto is for run folders (a Monte Carlo has no episodes of training)")
-        return compare_monte_carlo(args.run_a, args.run_b)
+        return compare_monte_carlo(args.run_a, *args.run_b)
+    if len(args.run_b) > 1:
+        parser.error("run folders are compared two at a time")
+    args.run_b = args.run_b[0]
     if args.upto is None:
         parser.error("--upto is required for run folders")
     rows_a, rows_b = run_rows(args.run_a)[1], run_rows(args.run_b)[1]

@@ -230,6 +230,13 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
             f"| {d:+.3f} ± {h:.3f} |")
     same = [line for line in _compare(f"{old}:sac", new).stdout.splitlines() if line.startswith("| training-v0 |")]
     assert len(same) == 3 and all("| +0.000 ± " in line for line in same)  # the same per-seed rates
+    # One against several: a B − A column each, the same figures as the pairs
+    text = _compare(f"{old}:tao_td3", new, f"{old}:sac").stdout
+    assert "| sac [new] − A (Welch 95%) | sac [old] − A (Welch 95%) |" in text
+    for m in per_seed["a"]:
+        d, h = _welch_reference(per_seed["a"][m], per_seed["b"][m])
+        line = next(line for line in text.splitlines() if line.startswith(f"| training-v0 | {m} |"))
+        assert line.endswith(f"| {d:+.3f} ± {h:.3f} | {d:+.3f} ± {h:.3f} |"), line
 
     for args, message in [((old, new), "holds sac, tao_td3: name one as"),
                           ((f"{old}:td3", new), "has no 'td3'"),
@@ -237,7 +244,9 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
                            "episodes 3000 against 1000"),
                           ((f"{old}:sac", str(tmp_path / "a")), "not one of each"),
                           ((f"{old}:sac", new, "--upto", "300"), "--upto is for run folders"),
-                          ((str(tmp_path / "a"), str(tmp_path / "b")), "--upto is required")]:
+                          ((str(tmp_path / "a"), str(tmp_path / "b")), "--upto is required"),
+                          ((str(tmp_path / "a"), str(tmp_path / "b"), str(tmp_path / "c"), "--upto", "200"),
+                           "two at a time")]:
         out = _compare(*args, check=False)
         assert out.returncode != 0 and message in out.stderr, (args, out.stderr)
 
