@@ -41,15 +41,16 @@ def share_note() -> str:
 
 
 def find_policies(root: str, algos: list[str]) -> dict[str, str]:
-    """name -> policy folder, the name being the algorithm, or for each configuration of a sweep
-    `ALGO LABEL` (e.g. `td3 actor_lr=0.0001`). `root` may be a policy folder, a run folder
-    (root/policy), a sweep's policy folder (with sweep.json) or a folder of those, one per
-    algorithm (root/ALGO or root/ALGO/policy)."""
+    """name -> policy folder, the name being the algorithm with the settings it was trained with
+    where they are not the defaults (`evaluation.policy_name`: `tao_td3`, `tao_td3 history=1`), or
+    for each configuration of a sweep `ALGO LABEL` (e.g. `td3 actor_lr=0.0001`). `root` may be a
+    policy folder, a run folder (root/policy), a sweep's policy folder (with sweep.json) or a
+    folder of those, one per algorithm (root/ALGO or root/ALGO/policy)."""
     def policies_in(path) -> dict[str, str]:
         for cand in (path, os.path.join(path, "policy")):
             if os.path.exists(os.path.join(cand, "policy.json")):
                 with open(os.path.join(cand, "policy.json")) as f:
-                    return {json.load(f)["algorithm"]: cand}
+                    return {evaluation.policy_name(json.load(f)): cand}
             if os.path.exists(os.path.join(cand, "sweep.json")):
                 with open(os.path.join(cand, "sweep.json")) as f:
                     sweep = json.load(f)
@@ -70,18 +71,27 @@ def algorithm_of(name: str) -> str:
     return name.split(" ", 1)[0]
 
 
-def check_request(env_names: list[str], algos: list[str], policies: str) -> dict[str, str]:
-    """Raise on an unknown scenario (`all`, `all-vN` allowed) or algorithm, or a missing policy
-    folder -> the policy folders found there for `algos` (algo -> folder; may be empty)."""
+def check_request(env_names: list[str], algos: list[str], policies: str | list[str]) -> dict[str, str]:
+    """Raise on an unknown scenario (`all`, `all-vN` allowed) or algorithm, a missing policy
+    folder, or two folders of the same name -> the policy folders found in `policies` (one
+    folder or several) for `algos` (name -> folder; may be empty)."""
     for name in env_names:
         if scenarios.split_name(name)[0] != "all":
             scenarios.full_name(name)  # raises on an unknown scenario
     unknown = [a for a in algos if a not in agents.ALGORITHMS]
     if unknown:
         raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
-    if not os.path.isdir(policies):
-        raise FileNotFoundError(f"no policy folder {policies!r}")
-    return {a: d for a, d in find_policies(policies, algos).items() if algorithm_of(a) in algos}
+    found = {}
+    for root in [policies] if isinstance(policies, str) else policies:
+        if not os.path.isdir(root):
+            raise FileNotFoundError(f"no policy folder {root!r}")
+        for name, folder in find_policies(root, algos).items():
+            if algorithm_of(name) not in algos:
+                continue
+            if name in found and os.path.realpath(found[name]) != os.path.realpath(folder):
+                raise ValueError(f"two policy folders are both {name!r}: {found[name]} and {folder}")
+            found[name] = folder
+    return found
 
 
 def _nan_to_none(x):
@@ -112,8 +122,9 @@ def main(argv: list[str] | None = None) -> int:
                         "instead of --env; step noise still from --seed")
     p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS),
                    help=f"algorithms to evaluate (allowed: {', '.join(agents.ALGORITHMS)})")
-    p.add_argument("--policies", default=DEFAULT_POLICIES, help="policy folder, run folder (of a sweep: each "
-                   "configuration, named ALGO LABEL), or folder of them per algorithm")
+    p.add_argument("--policies", nargs="+", default=[DEFAULT_POLICIES], help="policy folder, run folder (of a sweep: "
+                   "each configuration, named ALGO LABEL), or folder of them per algorithm; several side by side. A "
+                   "policy trained with other settings than the defaults is named by them, e.g. 'tao_td3 history=1'")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
     p.add_argument("--out", default=os.path.join("results", "eval"), help="output folder")
     p.add_argument("--latency", action="store_true", help="also time one action, batch 1 and batch 1024")
@@ -151,12 +162,12 @@ def main(argv: list[str] | None = None) -> int:
         found = check_request(args.env, args.algos, args.policies)
         if not found:
             raise FileNotFoundError(
-                f"no trained policies for {', '.join(args.algos)} in {args.policies!r}. Train them with "
+                f"no trained policies for {', '.join(args.algos)} in {' '.join(args.policies)!r}. Train them with "
                 "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
                 "or copy each run's policy/ folder to results/policies/<algo>/")
         missing = [a for a in args.algos if a not in {algorithm_of(n) for n in found}]
         if missing:
-            print(f"note: no policies for {', '.join(missing)} in {args.policies!r} (train them with "
+            print(f"note: no policies for {', '.join(missing)} in {' '.join(args.policies)!r} (train them with "
                   f"`python train.py --algo {missing[0]} --seeds 10`); evaluating {', '.join(found)}", file=sys.stderr)
         loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
         targets = {a: evaluation.scenarios_for(args.env, meta) for a, (_, _, meta) in loaded.items()}

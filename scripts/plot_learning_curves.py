@@ -20,14 +20,16 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
+from jaxnav.rl.evaluation import policy_name  # noqa: E402
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 
 
 def load(run_dir: str):
-    """-> label, episodes (K,), {metric: (K, seeds)}."""
+    """-> label (`evaluation.policy_name`: the algorithm, with its settings where they are not the
+    defaults), episodes (K,), {metric: (K, seeds)}."""
     with open(os.path.join(run_dir, "config.json")) as f:
-        label = json.load(f)["algorithm"]
+        label = policy_name(json.load(f))
     by_ep = defaultdict(dict)
     with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
         for row in csv.DictReader(f):
@@ -59,8 +61,10 @@ def main() -> None:
         label, ep, data = load(run)
         for ax, (metric, title) in zip(axes, PANELS):
             v = smooth(data[metric], args.smooth)
-            color = COLORS.get(label)
-            ax.plot(ep, v.mean(1), color=color, label=f"{label} ({v.shape[1]} seeds)")
+            algorithm = label.split(" ")[0]
+            color = COLORS.get(algorithm)
+            ax.plot(ep, v.mean(1), color=color, label=f"{label} ({v.shape[1]} seeds)",
+                    linestyle="-" if label == algorithm else "--")  # a variant: its algorithm's colour, dashed
             ax.fill_between(ep, np.percentile(v, 10, axis=1), np.percentile(v, 90, axis=1), color=color, alpha=0.2)
             ax.set_title(title)
             ax.set_xlabel("training episode")

@@ -239,11 +239,13 @@ def main() -> None:
         envs = list(dict.fromkeys(e for _, r in reports for e in r["results"]))
         columns = {}  # label -> (algorithm, per-scenario results, latency or None)
         for path, report in reports:
-            for a in ALGORITHMS:
-                if any(a in report["results"].get(e, {}) for e in envs):  # met again: named by its folder
-                    label = a if a not in columns else f"{a} [{os.path.basename(os.path.dirname(os.path.abspath(path)))}]"
-                    columns[label] = (a, {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
-                                      report.get("latency_ms", {}).get(a))
+            # every name in the file (an algorithm, or one with its settings: `tao_td3 history=1`), the paper's order
+            found = list(dict.fromkeys(a for e in envs for a in report["results"].get(e, {})))
+            order = lambda a: ALGORITHMS.index(a.split(" ")[0]) if a.split(" ")[0] in ALGORITHMS else len(ALGORITHMS)
+            for a in sorted(found, key=order):
+                label = a if a not in columns else f"{a} [{os.path.basename(os.path.dirname(os.path.abspath(path)))}]"
+                columns[label] = (a.split(" ")[0], {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
+                                  report.get("latency_ms", {}).get(a))
         print(f"### Monte Carlo: {first['episodes']} episodes per scenario, evaluation seed {first['seed']}\n")
         # The reference and the levels' figures are the same in every file of the same episodes: the first one's.
         reference = {}

@@ -23,12 +23,21 @@ done
 bash scripts/train_and_ship.sh v2 "$RUNS" td3_stacked --algo td3_stacked
 bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
 
-python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac td3_stacked --policies results/policies/v2 --out results/eval/v2
-# the same episodes (evaluation seed 0); its reference and levels are those of results/eval/v2
-python eval.py --episodes 3000 --env all-v2 --algos tao_td3 --policies results/policies/v2/tao_td3_h1 \
-  --out results/eval/v2_tao_td3_h1 --no-reference
+# one file: the five policies on the same episodes (TAO-TD3 at H = 1 is named `tao_td3 history=1`)
+python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac td3_stacked \
+  --policies results/policies/v2 results/policies/v2/tao_td3_h1 --out results/eval/v2
 python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac td3_stacked --env static3-v2 training-v2 \
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
-python scripts/report_tables.py --eval results/eval/v2/eval.json results/eval/v2_tao_td3_h1/eval.json \
+python scripts/report_tables.py --eval results/eval/v2/eval.json \
   --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac results/runs/v2/td3_stacked \
   results/runs/v2/tao_td3_h1 > results/tables_v2.md
+
+# Fig. 3, 4 and 5 of the paper for world v2 (learning curves, Monte Carlo rates, trajectories).
+mkdir -p results/figures/v2
+python scripts/plot_learning_curves.py results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac \
+  results/runs/v2/td3_stacked results/runs/v2/tao_td3_h1 --smooth 5 --out results/figures/v2/learning_curves.png
+python scripts/plot_eval.py results/eval/v2/eval.json --out results/figures/v2/monte_carlo.png
+for env in static2 static3 dynamic; do
+  python scripts/plot_trajectories.py --policies results/policies/v2 --algos tao_td3 td3 sac --env "$env-v2" \
+    --out "results/figures/v2/trajectories_$env.png"
+done

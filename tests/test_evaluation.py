@@ -161,6 +161,15 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
                           str(tmp_path / "out2"), "--no-reference"]) == 0
     assert "reference" not in json.loads((tmp_path / "out2" / "eval.json").read_text())
     pol = str(tmp_path / "pol")
+    # Several folders side by side; one trained with other settings is named by them. TD3 reads only
+    # the last row, so the same parameters with a window of 1 fly the same episodes.
+    evaluation.save_policies(str(tmp_path / "h1" / "td3"), stacked, {"history": 1}, "td3")
+    assert eval_cli.main(["--episodes", "2", "--env", "static1", "--policies", pol, str(tmp_path / "h1" / "td3"),
+                          "--out", str(tmp_path / "out3"), "--no-reference"]) == 0
+    both = json.loads((tmp_path / "out3" / "eval.json").read_text())["results"]["static1-v0"]
+    assert sorted(both) == ["td3", "td3 history=1"] and both["td3"]["per_seed"] == both["td3 history=1"]["per_seed"]
+    evaluation.save_policies(str(tmp_path / "again" / "td3"), stacked, {}, "td3")
+    assert eval_cli.main(["--policies", pol, str(tmp_path / "again"), "--episodes", "2", "--env", "static1"]) == 2
     assert eval_cli.main(["--policies", str(tmp_path / "missing")]) == 2
     assert eval_cli.main(["--policies", pol, "--env", "mars"]) == 2
     assert eval_cli.main(["--policies", pol, "--algos", "ppo"]) == 2
@@ -170,6 +179,16 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     meta = tmp_path / "pol" / "td3" / "policy.json"
     meta.write_text(json.dumps({"algorithm": "tao_td3", "hp": {}}))
     assert eval_cli.main(["--policies", pol, "--episodes", "2", "--env", "static1"]) == 2
+
+
+def test_a_policy_is_named_by_its_algorithm_and_the_settings_that_are_not_the_defaults():
+    assert evaluation.policy_name({"algorithm": "td3", "hp": {}}) == "td3"
+    assert evaluation.policy_name({"algorithm": "td3"}) == "td3"
+    assert evaluation.policy_name({"algorithm": "tao_td3", "hp": {"history": 1}}) == "tao_td3 history=1"
+    named = evaluation.policy_name({"algorithm": "sac", "hp": {"feature_sizes": [16, 16], "backbone": "separate"}})
+    assert named == "sac backbone=separate,feature_sizes=16-16"
+    import eval as eval_cli
+    assert eval_cli.algorithm_of(named) == "sac"
 
 
 def test_bare_scenario_names_mean_the_policys_own_world():

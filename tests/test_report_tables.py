@@ -142,6 +142,16 @@ def test_several_eval_files_side_by_side(tmp_path):
     assert _row(text, "goal_rate", "a").endswith(f"| **{np.mean(0.90 + seeds):.3f} ± {across_seeds(0.90 + seeds)['ci95']:.3f}** |")
     assert "| tao_td3 [separate] | 0.125 | 2.00 |" in text
 
+    # names with settings (eval.py's `tao_td3 history=1`) are columns too, after their algorithm's
+    variants = write("variants", ["td3_stacked", "tao_td3 history=1", "td3"], 0.7)
+    header = next(line for line in _run("--eval", variants).split("**goal_rate**")[1].splitlines()
+                  if line.startswith("| scenario"))
+    assert header == "| scenario | tao_td3 history=1 | td3 | td3_stacked |"
+    plot = tmp_path / "variants.png"
+    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), variants, "--out", str(plot)],
+                   check=True, capture_output=True)
+    assert plot.stat().st_size > 10_000
+
     other = write("other", ["sac"], 0.5, episodes=60)
     out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "report_tables.py"), "--eval", main, other],
                          capture_output=True, text=True)

@@ -354,6 +354,16 @@ def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
     return hp, params, meta
 
 
+def policy_name(meta: dict) -> str:
+    """A policy folder's name in reports, from its policy.json: the algorithm, followed by the
+    settings it was trained with where they differ from the defaults, e.g. `tao_td3 history=1`
+    or `td3 backbone=separate` (tuples joined by `-`: `feature_sizes=16-16`). Its first word is
+    always the algorithm."""
+    hp = meta.get("hp") or {}
+    show = lambda v: "-".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
+    return " ".join([meta["algorithm"], ",".join(f"{k}={show(v)}" for k, v in sorted(hp.items()))]).strip()
+
+
 def policy_world(meta: dict) -> str:
     """The world version a policy was trained on, from its policy.json (`world`, else the version
     of its `env`; policies from before world versions name a bare scenario and are v0)."""
