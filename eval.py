@@ -28,7 +28,8 @@ from jaxnav.rl import agents, distributed, evaluation, training
 
 training.use_every_core()  # before any jax computation
 
-DEFAULT_POLICIES = os.path.join("results", "policies")
+SHIPPED_WORLD = "v0"  # the world whose policies eval.py and the scripts use by default
+DEFAULT_POLICIES = os.path.join("results", "policies", SHIPPED_WORLD)  # results/policies/<world>/<algo>/
 TABLE_PLANNING = ("spl", "goal_rate_solvable")  # printed; eval.json also has goal_rate_unsolvable
 REFERENCE_ALGO = "reference"  # its `algo` in eval.csv
 REFERENCE_LABEL = reference.NAME  # its row in the printed table
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             raise FileNotFoundError(
                 f"no trained policies for {', '.join(args.algos)} in {' '.join(args.policies)!r}. Train them with "
                 "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
-                "or copy each run's policy/ folder to results/policies/<algo>/")
+                "or copy each run's policy/ folder to results/policies/<world>/<algo>/")
         missing = [a for a in args.algos if a not in {algorithm_of(n) for n in found}]
         if missing:
             print(f"note: no policies for {', '.join(missing)} in {' '.join(args.policies)!r} (train them with "

@@ -6,8 +6,8 @@ and the projected time of the paper's whole protocol (3 algorithms x 10 seeds x 
     python bench/eval_throughput.py                        # 3,000 episodes, shipped policies
     python bench/eval_throughput.py --episodes 1000 --compare
 
-Episode lengths decide the cost, so trained policies are timed where `results/policies/ALGO`
-exists; otherwise freshly initialised ones, which crash early and are flagged "untrained".
+Episode lengths decide the cost, so trained policies are timed where `results/policies/v0/ALGO`
+(eval.py's default folder) exists; otherwise freshly initialised ones, which crash early and are flagged "untrained".
 `--compare` also times one seed in the previous scheme, batches of `--slots` episodes that each
 wait for their longest episode (`evaluation.rollouts`), in the same process.
 """
@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 import jaxnav  # noqa: E402
 from jaxnav.rl import agents, evaluation, training  # noqa: E402
 from timing import median_time  # noqa: E402
+from eval import DEFAULT_POLICIES  # noqa: E402
 
 training.use_every_core()  # as eval.py
 
@@ -45,7 +46,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=3000)
     ap.add_argument("--env", default="training")
     ap.add_argument("--algos", nargs="+", default=list(agents.ALGORITHMS))
-    ap.add_argument("--policies", default="results/policies")
+    ap.add_argument("--policies", default=DEFAULT_POLICIES)
     ap.add_argument("--slots", type=int, default=500)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--compare", action="store_true", help="also time fixed batches (rollouts)")

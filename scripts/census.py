@@ -1,6 +1,6 @@
 """How do the Monte Carlo episodes end? A census of collisions and timeouts (issue 11, part 2).
 
-    python scripts/census.py --policies results/policies --env static3 --episodes 1000 --seed 0 \
+    python scripts/census.py --policies results/policies/v0 --env static3 --episodes 1000 --seed 0 \
         --policy-seed 0 --out results/eval/census.json
 
 For one training seed (--policy-seed) of each algorithm's policy folder, plays the evaluation
@@ -67,8 +67,10 @@ def path_length(rec: census.Record) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import eval as eval_cli  # the repository's eval.py: check_request, the shipped policies
+
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", default=os.path.join("results", "policies"),
+    p.add_argument("--policies", default=eval_cli.DEFAULT_POLICIES,
                    help="policy folder, run folder, or folder of them per algorithm")
     p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS))
     p.add_argument("--env", nargs="+", default=["static3"],
@@ -84,8 +86,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch", type=int, default=500, help="episodes per compiled call")
     p.add_argument("--out", default=os.path.join("results", "eval", "census.json"))
     args = p.parse_args(argv)
-
-    import eval as eval_cli  # the repository's eval.py: check_request
 
     try:
         if args.episodes < 1 or args.batch < 1:

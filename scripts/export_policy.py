@@ -1,6 +1,6 @@
 """Export the policies of a run's latest checkpoint (e.g. of a run that was stopped early):
 
-    python scripts/export_policy.py results/runs/td3 results/policies/td3
+    python scripts/export_policy.py results/runs/td3 results/policies/v0/td3
 
 Writes OUT/policy.json and OUT/params.msgpack (actor + shared backbone, every seed); policy.json
 records how many episodes the policies were trained for.

@@ -1,6 +1,6 @@
 """Does a trained TAO-TD3 policy use its memory? Evaluate it with its past cut off at test time.
 
-    python scripts/memory_ablation.py --policies results/policies/tao_td3 --env training static3 dynamic \
+    python scripts/memory_ablation.py --policies results/policies/v0/tao_td3 --env training static3 dynamic \
         --keep 20 1 --episodes 3000 --out results/eval/memory_ablation.json
 
 With `--keep K` the policy sees only the last K observations of its H-step window, and the older
@@ -23,13 +23,14 @@ import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav.rl import evaluation, training  # noqa: E402
+from eval import DEFAULT_POLICIES  # noqa: E402
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", default=os.path.join("results", "policies", "tao_td3"))
+    p.add_argument("--policies", default=os.path.join(DEFAULT_POLICIES, "tao_td3"))
     p.add_argument("--env", nargs="+", default=["training", "static3", "dynamic"])
     p.add_argument("--keep", nargs="+", type=int, default=[20, 1], help="observations kept of the window")
     p.add_argument("--episodes", type=int, default=3000)

@@ -1,7 +1,7 @@
 """Trajectories of several algorithms on the same maps (paper Fig. 5), and a GIF of one episode.
 
-    python scripts/plot_trajectories.py --policies results/policies --env static2 --out results/figures/trajectories_static2.png
-    python scripts/plot_trajectories.py --policies results/policies --env dynamic --gif results/figures/episode.gif
+    python scripts/plot_trajectories.py --policies results/policies/v0 --env static2 --out results/figures/trajectories_static2.png
+    python scripts/plot_trajectories.py --policies results/policies/v0 --env dynamic --gif results/figures/episode.gif
 
 Maps come from evaluation keys (--seed), as in eval.py. Among the first --search episodes it shows
 those where the algorithms' outcomes differ most (TAO-TD3 reaching the goal where a baseline
@@ -26,7 +26,7 @@ import jaxnav  # noqa: E402
 from jaxnav.env import scenarios  # noqa: E402
 from jaxnav.rl import agents, evaluation, tao  # noqa: E402
 from jaxnav.env.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
-from eval import find_policies  # noqa: E402
+from eval import DEFAULT_POLICIES, find_policies  # noqa: E402
 
 
 def record(env, params, hp, one, key):
@@ -49,7 +49,7 @@ def record(env, params, hp, one, key):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", default=os.path.join("results", "policies"))
+    p.add_argument("--policies", default=DEFAULT_POLICIES)
     p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS))
     p.add_argument("--env", default="static2")
     p.add_argument("--seed", type=int, default=0)

@@ -27,22 +27,22 @@ for algo in tao_td3 td3 sac; do
     cp "$out/config.json" "$out/metrics.csv" "$out/train_log.csv" "results/runs/$algo/"
     if [ -f "$out/stdout.log" ]; then cp "$out/stdout.log" "results/runs/$algo/"; fi  # wall-clock
   fi
-  rm -rf "results/policies/$algo"
-  mkdir -p results/policies
-  cp -r "$out/policy" "results/policies/$algo"
+  rm -rf "results/policies/v0/$algo"
+  mkdir -p results/policies/v0
+  cp -r "$out/policy" "results/policies/v0/$algo"
 done
 
 python scripts/render_scenarios.py
-python scripts/world_stats.py --maps 300 --reach-maps 200 --out results/worlds.md
+python scripts/world_stats.py --maps 300 --reach-maps 2500 --out results/worlds.md
 python scripts/plot_learning_curves.py results/runs/tao_td3 results/runs/td3 results/runs/sac --smooth 5 \
   --out results/figures/learning_curves.png
-python eval.py --episodes 3000 --env all --policies results/policies --out results/eval --latency
+python eval.py --episodes 3000 --env all --policies results/policies/v0 --out results/eval --latency
 python scripts/plot_eval.py results/eval/eval.json --out results/figures/monte_carlo.png
 for env in static2 static3 dynamic; do
-  python scripts/plot_trajectories.py --policies results/policies --env "$env" \
+  python scripts/plot_trajectories.py --policies results/policies/v0 --env "$env" \
     --out "results/figures/trajectories_$env.png"
 done
-python scripts/plot_trajectories.py --policies results/policies --env dynamic --algos tao_td3 \
+python scripts/plot_trajectories.py --policies results/policies/v0 --env dynamic --algos tao_td3 \
   --gif results/figures/episode.gif
 python scripts/report_tables.py --eval results/eval/eval.json \
   --runs results/runs/tao_td3 results/runs/td3 results/runs/sac > results/tables.md
