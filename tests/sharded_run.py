@@ -9,12 +9,12 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from test_training import TINY  # noqa: E402
+from test_training import MACHINERY_ENV, TINY  # noqa: E402
 
 from jaxnav.rl.experiment import Run, RunConfig, run  # noqa: E402
 
 assert jax.local_device_count() == 2, jax.devices()
-config = RunConfig(algorithm="tao_td3", seeds=2, episodes=3, eval_every=3, eval_episodes=2, hp=TINY)
+config = RunConfig(algorithm="tao_td3", seeds=2, episodes=3, eval_every=3, eval_episodes=2, hp=TINY, env=MACHINERY_ENV)
 quiet = lambda *a, **k: None
 with tempfile.TemporaryDirectory() as tmp:
     sharded_runner = Run(config)
@@ -31,7 +31,7 @@ from jaxnav.rl import evaluation  # noqa: E402
 
 hp = config.hparams()
 stacked = jax.vmap(lambda p: evaluation.policy_params(p, hp))(sharded.agent.params)
-env, params = jaxnav.make("dynamic")
+env, params = jaxnav.make("dynamic-v1")
 keys = evaluation.episode_keys(3, 6)
 two = evaluation.evaluate(env, params, hp, stacked, keys, slots=4)
 one = evaluation.evaluate(env, params, hp, stacked, keys, slots=4, devices=jax.local_devices()[:1])

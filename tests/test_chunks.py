@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxnav.rl.experiment import Run, RunConfig, run
-from test_training import TINY
+from test_training import MACHINERY_ENV, TINY
 
 
 @pytest.mark.slow
@@ -18,7 +18,7 @@ def test_evaluations_inside_the_program_give_the_same_run_whatever_the_chunk(tmp
     (the suite keeps one, see conftest) refuses programs with host callbacks, so it keeps the
     one-block programs (reporting on return) and not the others (printing from inside)."""
     # eval_episodes=3: programs no other test compiles, so the cache entries counted are this test's
-    base = dict(algorithm="td3", seeds=2, episodes=7, eval_every=2, eval_episodes=3, hp=TINY)
+    base = dict(algorithm="td3", seeds=2, episodes=7, eval_every=2, eval_episodes=3, hp=TINY, env=MACHINERY_ENV)
     cache = os.environ["JAX_COMPILATION_CACHE_DIR"]
     kept = lambda: {f for f in os.listdir(cache) if f.startswith("jit__train_and_evaluate-")}
     # Episodes and chunks do not enter the compiled functions, so the three runs share them; each

@@ -12,7 +12,8 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = ["--algo", "td3", "--seeds", "4", "--episodes", "4", "--eval-every", "1", "--chunk-episodes", "1", "--eval-episodes", "2",
-       "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000"]
+       "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000",
+       "--env", "training-v1"]  # test_training.MACHINERY_ENV: the machinery is world-independent, v1 compiles faster
 
 
 def _port() -> int:

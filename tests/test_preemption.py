@@ -12,7 +12,8 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = ["--algo", "td3", "--seeds", "2", "--episodes", "8", "--eval-every", "2", "--chunk-episodes", "2", "--eval-episodes", "2",
-        "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000"]
+        "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000",
+        "--env", "training-v1"]  # test_training.MACHINERY_ENV: the machinery is world-independent, v1 compiles faster
 
 # train.py, with save_checkpoint made to die by SIGKILL at its DIE_AT-th call, at stage DIE_STAGE:
 # "tmp" once the new checkpoint is written beside the old one, "swap" once the old one has been

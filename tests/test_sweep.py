@@ -9,9 +9,9 @@ import pytest
 
 from jaxnav.rl import agents, evaluation
 from jaxnav.rl.experiment import Run, RunConfig, run
-from test_training import TINY
+from test_training import MACHINERY_ENV, TINY
 
-BASE = dict(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2)
+BASE = dict(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, env=MACHINERY_ENV)
 GRID = {"actor_lr": [1e-4, 1e-3], "critic_lr": [1e-4, 1e-3]}
 quiet = lambda *a, **k: None
 
@@ -88,7 +88,7 @@ def test_sweep_folders_are_keyed_by_configuration_and_evaluated_per_configuratio
     assert eval_cli.main(["--policies", str(out), "--episodes", "3", "--env", "training", "--out", str(tmp_path),
                           "--no-reference"]) == 0
     report = json.loads((tmp_path / "eval.json").read_text())
-    assert sorted(report["results"]["training-v2"]) == sorted(f"td3 {name}" for name in labels)
+    assert sorted(report["results"]["training-v1"]) == sorted(f"td3 {name}" for name in labels)  # the policies' world
     rows = _rows(tmp_path / "eval.csv")
     assert len(rows) == 8 and {r["config"] for r in rows} == set(labels) and {r["algo"] for r in rows} == {"td3"}
 

@@ -14,13 +14,18 @@ from jaxnav.rl.experiment import Run, RunConfig, run
 
 TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4, batch_size=16,
             replay_capacity=2000)
+# The run machinery (chunks, checkpoints, resumes, sweeps, devices, processes) does not depend on
+# the world, and v1's programs compile faster than v2's: a TINY TD3 run takes 37 s against 52 s
+# from cold (2026-12-22, AMD EPYC, LLVM level 0). Its tests run on v1; world v2's training is
+# tested by the short runs below and by test_tour.
+MACHINERY_ENV = "training-v1"
 
 
 @pytest.fixture(scope="module")
 def td3_runner():
     """The compiled programs of a 2-seed TINY TD3 run, evaluated every 2 episodes on 2 maps: the
     number of episodes and the chunk size do not enter them, so the runs below share one `Run`."""
-    return Run(RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY))
+    return Run(RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY, env=MACHINERY_ENV))
 
 
 def tiny_trainer(algo):
@@ -51,7 +56,7 @@ def test_short_vmapped_runs_are_finite_sane_and_equal_single_seeds(algo):
 
 @pytest.mark.slow
 def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, td3_runner):
-    config = RunConfig(algorithm="td3", seeds=2, episodes=4, eval_every=2, eval_episodes=2, hp=TINY)
+    config = RunConfig(algorithm="td3", seeds=2, episodes=4, eval_every=2, eval_episodes=2, hp=TINY, env=MACHINERY_ENV)
     runner = td3_runner
     quiet = lambda *a, **k: None
     full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
@@ -77,7 +82,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, td3_runne
 @pytest.mark.slow
 def test_resume_before_the_first_checkpoint_starts_afresh_and_still_checks_settings(tmp_path, td3_runner):
     """A requeued job repeats its command, --resume included, whenever it was stopped."""
-    config = RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY)
+    config = RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY, env=MACHINERY_ENV)
     runner = td3_runner
     quiet = lambda *a, **k: None
     full = run(config, str(tmp_path / "full"), log=quiet, runner=runner)
@@ -170,7 +175,8 @@ def test_cli_uses_one_host_device_per_core_unless_xla_flags_are_set():
 def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path, td3_runner, monkeypatch):
     from jaxnav.rl.experiment import load_checkpoint
 
-    config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, chunk_episodes=2, eval_episodes=2, hp=TINY)
+    config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, chunk_episodes=2, eval_episodes=2, hp=TINY,
+                       env=MACHINERY_ENV)
     runner = td3_runner
     real_chunk, calls = runner.train_and_evaluate, []
 
