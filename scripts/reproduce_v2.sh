@@ -26,6 +26,11 @@ bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
 # one file: the five policies on the same episodes (TAO-TD3 at H = 1 is named `tao_td3 history=1`)
 python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac td3_stacked \
   --policies results/policies/v2 results/policies/v2/tao_td3_h1 --out results/eval/v2
+# Does each agent with a window use it? The same policies with the past cut off (padded as at reset).
+for name in tao_td3 td3_stacked; do
+  python scripts/memory_ablation.py --policies "results/policies/v2/$name" --env training-v2 static3-v2 dynamic-v2 \
+    --keep 20 1 --episodes 3000 --out "results/eval/memory_ablation_v2_$name.json"
+done
 python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac td3_stacked --env static3-v2 training-v2 \
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
 python scripts/report_tables.py --eval results/eval/v2/eval.json \
