@@ -67,9 +67,7 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     return found
 
 
-def algorithm_of(name: str) -> str:
-    """The algorithm of a `find_policies` name."""
-    return name.split(" ", 1)[0]
+algorithm_of = evaluation.algorithm_of  # the algorithm of a `find_policies` name
 
 
 def check_request(env_names: list[str], algos: list[str], policies: str | list[str]) -> dict[str, str]:

@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
+from jaxnav.rl.evaluation import algorithm_of  # noqa: E402
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("timeout_rate", "timeout rate"),
           ("velocity", "velocity on successes (m/s)"), ("time_to_goal", "time to goal (s)"), ("path_length", "path length (m)")]
@@ -55,7 +56,7 @@ def main() -> None:
                 report.setdefault(key, {}).setdefault(env, value)
     envs = list(report["results"])
     # names are algorithms, or algorithms with their settings (`tao_td3 history=1`): the algorithm's colour, hatched
-    base = lambda a: a.split(" ")[0]
+    base = algorithm_of
     algos = sorted({a for e in envs for a in report["results"][e]},
                    key=lambda a: (list(COLORS).index(base(a)) if base(a) in COLORS else len(COLORS), a))
     planned = any(m in report["results"][e][a].get("summary", {}) for e in envs for a in report["results"][e]

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
-from jaxnav.rl.evaluation import policy_name  # noqa: E402
+from jaxnav.rl.evaluation import algorithm_of, policy_name  # noqa: E402
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 
@@ -61,7 +61,7 @@ def main() -> None:
         label, ep, data = load(run)
         for ax, (metric, title) in zip(axes, PANELS):
             v = smooth(data[metric], args.smooth)
-            algorithm = label.split(" ")[0]
+            algorithm = algorithm_of(label)
             color = COLORS.get(algorithm)
             ax.plot(ep, v.mean(1), color=color, label=f"{label} ({v.shape[1]} seeds)",
                     linestyle="-" if label == algorithm else "--")  # a variant: its algorithm's colour, dashed

@@ -94,7 +94,7 @@ def main() -> None:
                 traj = np.array([np.asarray(s.pos) for s in states])
                 if a == next(iter(ones)):
                     draw_state(ax, env, states[0], params, beams=False)
-                ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(a.split(" ")[0]), lw=1.8, label=a)
+                ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(evaluation.algorithm_of(a)), lw=1.8, label=a)
                 labels.append(f"{a}: {outcome}")
             ax.set_title(f"{args.env}, episode {i}\n" + ", ".join(labels), fontsize=9)
         handles, names = axes[0, 0].get_legend_handles_labels()
@@ -107,7 +107,7 @@ def main() -> None:
         a = next(iter(ones))
         hp, one = ones[a]
         states, outcome = record(env, params, hp, one, keys[chosen[0]])
-        frames = animate(args.gif, env, states, params, trajectory_color=COLORS.get(a.split(" ")[0]),  # ~120 frames: about 2 MB
+        frames = animate(args.gif, env, states, params, trajectory_color=COLORS.get(evaluation.algorithm_of(a)),  # ~120 frames: about 2 MB
                          title=lambda t: f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
         print(f"wrote {args.gif} ({frames} frames of {len(states)} steps)")
 

@@ -40,7 +40,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jaxnav.rl.agents import ALGORITHMS  # noqa: E402
-from jaxnav.rl.evaluation import METRICS, PLANNING_METRICS, RATES, across_seeds  # noqa: E402
+from jaxnav.rl.evaluation import METRICS, PLANNING_METRICS, RATES, across_seeds, algorithm_of  # noqa: E402
 from jaxnav.env.scenarios import full_name, split_name  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
@@ -241,10 +241,10 @@ def main() -> None:
         for path, report in reports:
             # every name in the file (an algorithm, or one with its settings: `tao_td3 history=1`), the paper's order
             found = list(dict.fromkeys(a for e in envs for a in report["results"].get(e, {})))
-            order = lambda a: ALGORITHMS.index(a.split(" ")[0]) if a.split(" ")[0] in ALGORITHMS else len(ALGORITHMS)
+            order = lambda a: ALGORITHMS.index(algorithm_of(a)) if algorithm_of(a) in ALGORITHMS else len(ALGORITHMS)
             for a in sorted(found, key=order):
                 label = a if a not in columns else f"{a} [{os.path.basename(os.path.dirname(os.path.abspath(path)))}]"
-                columns[label] = (a.split(" ")[0], {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
+                columns[label] = (algorithm_of(a), {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
                                   report.get("latency_ms", {}).get(a))
         print(f"### Monte Carlo: {first['episodes']} episodes per scenario, evaluation seed {first['seed']}\n")
         # The reference and the levels' figures are the same in every file of the same episodes: the first one's.

@@ -185,6 +185,7 @@ def test_a_policy_is_named_by_its_algorithm_and_the_settings_that_are_not_the_de
     assert evaluation.policy_name({"algorithm": "td3", "hp": {}}) == "td3"
     assert evaluation.policy_name({"algorithm": "td3"}) == "td3"
     assert evaluation.policy_name({"algorithm": "tao_td3", "hp": {"history": 1}}) == "tao_td3 history=1"
+    assert evaluation.policy_name({"algorithm": "tao_td3", "hp": {"history": 20, "head_sizes": [400, 300]}}) == "tao_td3"
     named = evaluation.policy_name({"algorithm": "sac", "hp": {"feature_sizes": [16, 16], "backbone": "separate"}})
     assert named == "sac backbone=separate,feature_sizes=16-16"
     import eval as eval_cli

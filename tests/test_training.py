@@ -16,7 +16,7 @@ TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4,
             replay_capacity=2000)
 # The run machinery (chunks, checkpoints, resumes, sweeps, devices, processes) does not depend on
 # the world, and v1's programs compile faster than v2's: a TINY TD3 run takes 37 s against 52 s
-# from cold (2026-12-22, AMD EPYC, LLVM level 0). Its tests run on v1; world v2's training is
+# from cold (medians of 2, 2026-12-22, 2-core AMD EPYC beside a training run, LLVM level 0). Its tests run on v1; world v2's training is
 # tested by the short runs below and by test_tour.
 MACHINERY_ENV = "training-v1"
 

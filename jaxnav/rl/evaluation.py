@@ -355,13 +355,20 @@ def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
 
 
 def policy_name(meta: dict) -> str:
-    """A policy folder's name in reports, from its policy.json: the algorithm, followed by the
-    settings it was trained with where they differ from the defaults, e.g. `tao_td3 history=1`
-    or `td3 backbone=separate` (tuples joined by `-`: `feature_sizes=16-16`). Its first word is
-    always the algorithm."""
-    hp = meta.get("hp") or {}
+    """A policy folder's name in reports, from its policy.json (or a run's config.json): the
+    algorithm, followed by the settings it was trained with where they differ from the defaults,
+    e.g. `tao_td3 history=1` or `td3 backbone=separate` (tuples joined by `-`:
+    `feature_sizes=16-16`). Its first word is always the algorithm (`algorithm_of`)."""
+    default = agents.HParams()
+    as_set = lambda v: tuple(v) if isinstance(v, list) else v
+    changed = {k: v for k, v in (meta.get("hp") or {}).items() if as_set(v) != getattr(default, k, object())}
     show = lambda v: "-".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
-    return " ".join([meta["algorithm"], ",".join(f"{k}={show(v)}" for k, v in sorted(hp.items()))]).strip()
+    return " ".join([meta["algorithm"], ",".join(f"{k}={show(v)}" for k, v in sorted(changed.items()))]).strip()
+
+
+def algorithm_of(name: str) -> str:
+    """The algorithm of a report name (`policy_name`'s, or a sweep configuration's `ALGO LABEL`)."""
+    return name.split(" ", 1)[0]
 
 
 def policy_world(meta: dict) -> str:
