@@ -70,8 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     import eval as eval_cli  # the repository's eval.py: check_request, the shipped policies
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", default=eval_cli.DEFAULT_POLICIES,
-                   help="policy folder, run folder, or folder of them per algorithm")
+    p.add_argument("--policies", nargs="+", default=[eval_cli.DEFAULT_POLICIES],
+                   help="policy folder, run folder, or folder of them per algorithm; several as in eval.py")
     p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS))
     p.add_argument("--env", nargs="+", default=["static3"],
                    help="scenarios; bare: the policy's world; versioned (static3-v0); all / all-v0 / all-v1 / all-v2")
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--episodes and --batch must be >= 1")
         found = eval_cli.check_request(args.env, args.algos, args.policies)
         if not found:
-            raise FileNotFoundError(f"no policies for {', '.join(args.algos)} in {args.policies!r}")
+            raise FileNotFoundError(f"no policies for {', '.join(args.algos)} in {', '.join(args.policies)}")
         loaded = {}
         for algo, folder in found.items():
             hp, stacked, meta = evaluation.load_policies(folder)

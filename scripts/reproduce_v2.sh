@@ -31,7 +31,7 @@ for name in tao_td3 td3_stacked; do
   python scripts/memory_ablation.py --policies "results/policies/v2/$name" --env training-v2 static3-v2 dynamic-v2 \
     --keep 20 1 --episodes 3000 --out "results/eval/memory_ablation_v2_$name.json"
 done
-python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac td3_stacked --env static3-v2 training-v2 \
+python scripts/census.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 --algos tao_td3 td3 sac td3_stacked --env static3-v2 training-v2 \
   --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
 python scripts/report_tables.py --eval results/eval/v2/eval.json \
   --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac results/runs/v2/td3_stacked \

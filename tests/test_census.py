@@ -301,6 +301,7 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     import importlib.util
     import json
     import os
+    import shutil
 
     spec = importlib.util.spec_from_file_location("census_cli", os.path.join(os.path.dirname(__file__), "..", "scripts", "census.py"))
     cli = importlib.util.module_from_spec(spec)
@@ -325,3 +326,5 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     assert cli.main(["--policies", pol, "--env", "mars"]) == 2
     assert cli.main(["--policies", pol, "--policy-seed", "2"]) == 2
     assert cli.main(["--policies", pol, "--episodes", "0"]) == 2
+    shutil.copytree(tmp_path / "pol" / "td3", tmp_path / "copy" / "td3")  # several folders, as in eval.py: one name twice
+    assert cli.main(["--policies", pol, str(tmp_path / "copy")]) == 2
