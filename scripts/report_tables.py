@@ -87,6 +87,18 @@ def run_rows(run: str) -> tuple[str, list[dict]]:
         return algo, list(csv.DictReader(f))
 
 
+def run_labels(runs: dict[str, tuple[str, list[dict]]], by_folder: bool = False) -> list[str]:
+    """Names that tell the runs apart: the algorithm where each is met once (unless `by_folder`),
+    else the run folder's name (two TAO-TD3 backbones: `tao_td3`, `tao_td3_separate`), else as
+    many of its last folders as it takes (`v1/sac`, `v2/sac`)."""
+    parts = [os.path.normpath(run).split(os.sep) for run in runs]
+    names, depth = [algo for algo, _ in runs.values()], 1
+    while (by_folder and depth == 1) or (len(set(names)) < len(names) and depth <= max(map(len, parts))):
+        names = ["/".join(p[-depth:]) for p in parts]
+        depth += 1
+    return names
+
+
 def trend(rows: list[dict], span: int) -> dict | None:
     """{metric: {"mean": slope, "ci95": half-width, "n": evaluations}} of the least-squares line
     through the across-seed means of the evaluations in the last `span` episodes, per 1,000
@@ -182,9 +194,7 @@ def main() -> None:
         print("| algorithm | episodes | goal | collision | timeout | paper goal / collision |")
         print("|---|---|---|---|---|---|")
         runs = {run: run_rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
-        names = [algo for algo, _ in runs.values()]
-        if len(set(names)) < len(names):  # e.g. two TAO-TD3 backbones: tell them apart by folder
-            names = [os.path.basename(os.path.normpath(run)) for run in runs]
+        names = run_labels(runs)
         for name, (algo, rows) in zip(names, runs.values()):
             r = end_of_training(rows, args.last)
             print(f"| {name} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
@@ -212,15 +222,17 @@ def main() -> None:
         logs = {run: os.path.join(run, "stdout.log") for run in args.runs}
         logs = {run: wall_clock(log) for run, log in logs.items() if os.path.exists(log)}
         logs = {run: segments for run, segments in logs.items() if segments}
+        folders = run_labels(runs, by_folder=True)
         if logs:
             print("### Wall-clock (from each run's stdout.log)\n")
             print("| run | episodes | minutes | XLA devices |")
             print("|---|---|---|---|")
             for run, segments in logs.items():
+                name = folders[list(runs).index(run)]
                 for a, b, minutes, devices in segments:
-                    print(f"| {os.path.basename(run)} | {a}–{b} | {minutes:.1f} | {devices} |")
+                    print(f"| {name} | {a}–{b} | {minutes:.1f} | {devices} |")
                 total = sum(m for _, _, m, _ in segments)
-                print(f"| {os.path.basename(run)} | **total** | **{total:.1f}** | |")
+                print(f"| {name} | **total** | **{total:.1f}** | |")
             print()
     if args.eval:
         reports = []

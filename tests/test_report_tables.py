@@ -119,6 +119,20 @@ def test_wall_clock_per_uninterrupted_stretch(tmp_path):
     assert "| sac | fewer than 3 | – | – |" in text  # one evaluation: no slope
 
 
+def test_runs_of_one_algorithm_are_told_apart_by_their_folders(tmp_path):
+    for world in ("v1", "v2"):  # the same algorithm and folder name in two worlds
+        run = tmp_path / world / "sac"
+        run.mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"algorithm": "sac"}))
+        (run / "metrics.csv").write_text("episode,seed,goal_rate,collision_rate,timeout_rate\n100,0,1,0,0\n")
+        (run / "stdout.log").write_text("sac: 1 seeds x 100 episodes on training -> r\n"
+                                        "episode    100/100    1.00 ep/s  ETA     0.0 min  eval goal 1.0\n")
+    text = _run("--runs", str(tmp_path / "v1" / "sac"), str(tmp_path / "v2" / "sac"))
+    assert "| episodes | v1/sac goal / collision | v2/sac goal / collision |" in text
+    assert "| v1/sac | **total** | **1.7** | |" in text and "| v2/sac | 0–100 | 1.7 | 1 |" in text
+    assert not any(line.startswith("| sac |") for line in text.splitlines())
+
+
 def test_several_eval_files_side_by_side(tmp_path):
     seeds = np.arange(10) / 1000
 
