@@ -2,12 +2,16 @@
 
     python scripts/plot_trajectories.py --policies results/policies/v0 --env static2 --out results/figures/trajectories_static2.png
     python scripts/plot_trajectories.py --policies results/policies/v0 --env dynamic --gif results/figures/episode.gif
+    python scripts/plot_trajectories.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
+        --algos tao_td3 td3 td3_stacked --env dynamic-v2 --out results/figures/v2/trajectories_memory_dynamic.png
 
 Maps come from evaluation keys (--seed), as in eval.py. Among the first --search episodes it shows
 those where the algorithms' outcomes differ most (TAO-TD3 reaching the goal where a baseline
 collides or times out: the wrap-around, narrow-passage and dead-end cases of the paper); with one
 algorithm (as for the GIF), or no such case, the first algorithm's longest successful episodes.
-Each policy is the first seed of its folder unless --policy-seed says otherwise.
+Each policy is the first seed of its folder unless --policy-seed says otherwise. Several --policies
+folders are read as eval.py reads them; a variant (`tao_td3 history=1`) is drawn dashed in its
+algorithm's colour.
 """
 import argparse
 import os
@@ -26,7 +30,7 @@ import jaxnav  # noqa: E402
 from jaxnav.env import scenarios  # noqa: E402
 from jaxnav.rl import agents, evaluation, tao  # noqa: E402
 from jaxnav.env.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
-from eval import DEFAULT_POLICIES, find_policies  # noqa: E402
+from eval import DEFAULT_POLICIES, check_request  # noqa: E402
 
 
 def record(env, params, hp, one, key):
@@ -49,7 +53,8 @@ def record(env, params, hp, one, key):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", default=DEFAULT_POLICIES)
+    p.add_argument("--policies", nargs="+", default=[DEFAULT_POLICIES],
+                   help="policy folders, as in eval.py (several: e.g. a variant's own folder)")
     p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS))
     p.add_argument("--env", default="static2")
     p.add_argument("--seed", type=int, default=0)
@@ -59,9 +64,12 @@ def main() -> None:
     p.add_argument("--out", default=None, help="PNG of trajectories")
     p.add_argument("--gif", default=None, help="GIF of the first algorithm's first shown episode")
     args = p.parse_args()
-    found = find_policies(args.policies, args.algos)
+    try:
+        found = check_request([args.env], args.algos, args.policies)
+    except (ValueError, FileNotFoundError) as err:
+        sys.exit(f"error: {err}")
     if not found:
-        sys.exit(f"error: no policies for {args.algos} in {args.policies}")
+        sys.exit(f"error: no policies for {args.algos} in {', '.join(args.policies)}")
     loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
     worlds_ = {evaluation.policy_world(meta) for _, _, meta in loaded.values()}
     if len(worlds_) > 1 and scenarios.split_name(args.env)[1] is None:
@@ -94,7 +102,8 @@ def main() -> None:
                 traj = np.array([np.asarray(s.pos) for s in states])
                 if a == next(iter(ones)):
                     draw_state(ax, env, states[0], params, beams=False)
-                ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(evaluation.algorithm_of(a)), lw=1.8, label=a)
+                ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(evaluation.algorithm_of(a)), lw=1.8, label=a,
+                        linestyle="-" if a == evaluation.algorithm_of(a) else "--")  # a variant: its algorithm's colour, dashed
                 labels.append(f"{a}: {outcome}")
             ax.set_title(f"{args.env}, episode {i}\n" + ", ".join(labels), fontsize=9)
         handles, names = axes[0, 0].get_legend_handles_labels()

@@ -46,3 +46,9 @@ for env in static2 static3 dynamic; do
   python scripts/plot_trajectories.py --policies results/policies/v2 --algos tao_td3 td3 sac --env "$env-v2" \
     --out "results/figures/v2/trajectories_$env.png"
 done
+# Fig. 5 for the memory question: TAO-TD3 against TD3, the stacked-window TD3 and TAO-TD3 at H = 1 (dashed).
+python scripts/plot_trajectories.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
+  --algos tao_td3 td3 td3_stacked --env dynamic-v2 --out results/figures/v2/trajectories_memory_dynamic.png
+# The README's GIF for the shipped (v2) policies: TAO-TD3's first seed among moving obstacles.
+python scripts/plot_trajectories.py --policies results/policies/v2 --env dynamic-v2 --algos tao_td3 \
+  --gif results/figures/v2/episode.gif
