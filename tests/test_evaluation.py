@@ -190,6 +190,33 @@ def test_a_policy_is_named_by_its_algorithm_and_the_settings_that_are_not_the_de
     assert named == "sac backbone=separate,feature_sizes=16-16"
     import eval as eval_cli
     assert eval_cli.algorithm_of(named) == "sac"
+    # every recorded setting counts: a file whose window was a default of its day, not of today's
+    assert evaluation.policy_name({"algorithm": "tao_td3", "hp": {}, "hparams": {"algorithm": "tao_td3", "history": 8}}) \
+        == "tao_td3 history=8"
+
+
+def test_a_policy_file_rebuilds_its_settings_even_after_a_default_changes(tmp_path):
+    hp = agents.HParams(algorithm="tao_td3", feature_sizes=(8,), lstm_size=4, head_sizes=(8,))
+    given = {"feature_sizes": (8,), "lstm_size": 4, "head_sizes": (8,)}
+    params = evaluation.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
+    stacked = jax.tree.map(lambda x: x[None], params)
+    evaluation.save_policies(str(tmp_path / "p"), stacked, given, "tao_td3")
+    meta_path = tmp_path / "p" / "policy.json"
+    meta = json.loads(meta_path.read_text())
+    assert meta["hp"] == {"feature_sizes": [8], "lstm_size": 4, "head_sizes": [8]} and meta["hparams"]["history"] == 20 and meta["hparams"]["algorithm"] == "tao_td3"
+    assert evaluation.load_policies(str(tmp_path / "p"))[0] == hp
+    # The window length written as the default of the day it was exported (8): loaded as 8, not
+    # as today's 20, which the LSTM would accept without a word.
+    meta["hparams"]["history"] = 8
+    meta_path.write_text(json.dumps(meta))
+    assert evaluation.load_policies(str(tmp_path / "p"))[0].history == 8
+    # A file from before `hparams` was recorded: today's defaults with the settings given.
+    meta_path.write_text(json.dumps({k: v for k, v in meta.items() if k != "hparams"}))
+    assert evaluation.load_policies(str(tmp_path / "p"))[0] == hp
+    meta["hparams"]["dropout"] = 0.1
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="dropout"):
+        evaluation.load_policies(str(tmp_path / "p"))
 
 
 def test_bare_scenario_names_mean_the_policys_own_world():

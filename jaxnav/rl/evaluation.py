@@ -15,6 +15,7 @@ on the same episodes; `episode_summary` gives its rates with Wilson intervals.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -327,12 +328,16 @@ def policy_params(params: dict, hp: agents.HParams) -> dict:
 
 
 def save_policies(path: str, stacked: dict, hp_overrides: dict, algorithm: str, meta: dict | None = None) -> None:
-    """Write stacked (S, ...) policy params and what rebuilds the networks."""
+    """Write stacked (S, ...) policy params and what rebuilds the networks: the settings given
+    (`hp`, which name the policy) and every resolved setting (`hparams`), so that the file still
+    rebuilds the same networks and window if a default of `HParams` changes later (a TAO-TD3
+    window length would otherwise change silently: the LSTM takes any H)."""
+    full = dataclasses.asdict(agents.HParams(algorithm=algorithm, **hp_overrides))
     os.makedirs(path, exist_ok=True)
     with open(os.path.join(path, "params.msgpack"), "wb") as f:
         f.write(serialization.msgpack_serialize(jax.device_get(stacked)))
     with open(os.path.join(path, "policy.json"), "w") as f:
-        json.dump({"algorithm": algorithm, "hp": hp_overrides, **(meta or {})}, f, indent=2)
+        json.dump({"algorithm": algorithm, "hp": hp_overrides, "hparams": full, **(meta or {})}, f, indent=2)
 
 
 def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
@@ -343,7 +348,13 @@ def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
         raise FileNotFoundError(f"{path} is not a policy folder (needs policy.json and params.msgpack)")
     with open(meta_path) as f:
         meta = json.load(f)
-    hp_fields = {k: tuple(v) if isinstance(v, list) else v for k, v in meta.get("hp", {}).items()}
+    # every setting where the file records them (`hparams`), else the defaults of today's code with
+    # the settings given (files written before 2026-12-22)
+    recorded = {**meta.get("hparams", {}), **meta.get("hp", {})}
+    hp_fields = {k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items() if k != "algorithm"}
+    unknown = sorted(set(hp_fields) - {f.name for f in dataclasses.fields(agents.HParams)})
+    if unknown:
+        raise ValueError(f"{path}: policy.json has settings this version of HParams does not know: {', '.join(unknown)}")
     hp = agents.HParams(algorithm=meta["algorithm"], **hp_fields)
     with open(params_path, "rb") as f:
         params = serialization.msgpack_restore(f.read())
@@ -356,12 +367,14 @@ def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
 
 def policy_name(meta: dict) -> str:
     """A policy folder's name in reports, from its policy.json (or a run's config.json): the
-    algorithm, followed by the settings it was trained with where they differ from the defaults,
+    algorithm, followed by the settings it was trained with (`hp`, and every recorded setting,
+    `hparams`, where the file has them) where they differ from today's defaults,
     e.g. `tao_td3 history=1` or `td3 backbone=separate` (tuples joined by `-`:
     `feature_sizes=16-16`). Its first word is always the algorithm (`algorithm_of`)."""
     default = agents.HParams()
     as_set = lambda v: tuple(v) if isinstance(v, list) else v
-    changed = {k: v for k, v in (meta.get("hp") or {}).items() if as_set(v) != getattr(default, k, object())}
+    given = {**(meta.get("hparams") or {}), **(meta.get("hp") or {})}
+    changed = {k: v for k, v in given.items() if k != "algorithm" and as_set(v) != getattr(default, k, object())}
     show = lambda v: "-".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
     return " ".join([meta["algorithm"], ",".join(f"{k}={show(v)}" for k, v in sorted(changed.items()))]).strip()
 
