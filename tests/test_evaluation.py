@@ -203,7 +203,8 @@ def test_a_policy_file_rebuilds_its_settings_even_after_a_default_changes(tmp_pa
     evaluation.save_policies(str(tmp_path / "p"), stacked, given, "tao_td3")
     meta_path = tmp_path / "p" / "policy.json"
     meta = json.loads(meta_path.read_text())
-    assert meta["hp"] == {"feature_sizes": [8], "lstm_size": 4, "head_sizes": [8]} and meta["hparams"]["history"] == 20 and meta["hparams"]["algorithm"] == "tao_td3"
+    assert meta["hp"] == {"feature_sizes": [8], "lstm_size": 4, "head_sizes": [8]}
+    assert meta["hparams"]["history"] == 20 and meta["hparams"]["algorithm"] == "tao_td3"
     assert evaluation.load_policies(str(tmp_path / "p"))[0] == hp
     # The window length written as the default of the day it was exported (8): loaded as 8, not
     # as today's 20, which the LSTM would accept without a word.
