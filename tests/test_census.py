@@ -327,4 +327,5 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     assert cli.main(["--policies", pol, "--policy-seed", "2"]) == 2
     assert cli.main(["--policies", pol, "--episodes", "0"]) == 2
     shutil.copytree(tmp_path / "pol" / "td3", tmp_path / "copy" / "td3")  # several folders, as in eval.py: one name twice
-    assert cli.main(["--policies", pol, str(tmp_path / "copy")]) == 2
+    assert cli.main(["--policies", pol, str(tmp_path / "copy"), "--out", str(tmp_path / "not_written.json")]) == 2
+    assert not (tmp_path / "not_written.json").exists()
