@@ -56,9 +56,8 @@ def main() -> None:
                 report.setdefault(key, {}).setdefault(env, value)
     envs = list(report["results"])
     # names are algorithms, or algorithms with their settings (`tao_td3 history=1`): the algorithm's colour, hatched
-    base = algorithm_of
     algos = sorted({a for e in envs for a in report["results"][e]},
-                   key=lambda a: (list(COLORS).index(base(a)) if base(a) in COLORS else len(COLORS), a))
+                   key=lambda a: (list(COLORS).index(algorithm_of(a)) if algorithm_of(a) in COLORS else len(COLORS), a))
     planned = any(m in report["results"][e][a].get("summary", {}) for e in envs for a in report["results"][e]
                   for m, _ in PLANNING_PANELS)
     panels = PANELS + (PLANNING_PANELS if planned else [])
@@ -82,8 +81,8 @@ def main() -> None:
             s = [report["results"][e].get(algo, {}).get("summary", {}).get(metric, {}) for e in envs]
             mean = [np.nan if v.get("mean") is None else v["mean"] for v in s]
             err = [np.nan if v.get("ci95") is None else v["ci95"] for v in s]
-            ax.bar(offset, mean, width, yerr=err, color=COLORS.get(base(algo), "0.5"), label=algo, capsize=3,
-                   hatch=None if algo == base(algo) else "..", edgecolor="white" if algo != base(algo) else None)
+            ax.bar(offset, mean, width, yerr=err, color=COLORS.get(algorithm_of(algo), "0.5"), label=algo, capsize=3,
+                   hatch=None if algo == algorithm_of(algo) else "..", edgecolor="white" if algo != algorithm_of(algo) else None)
         ax.set_xticks(x, envs)
         ax.set_title(title)
     if planned and report.get("planning"):

@@ -92,10 +92,11 @@ def run_labels(runs: dict[str, tuple[str, list[dict]]], by_folder: bool = False)
     else the run folder's name (two TAO-TD3 backbones: `tao_td3`, `tao_td3_separate`), else as
     many of its last folders as it takes (`v1/sac`, `v2/sac`)."""
     parts = [os.path.normpath(run).split(os.sep) for run in runs]
-    names, depth = [algo for algo, _ in runs.values()], 1
-    while (by_folder and depth == 1) or (len(set(names)) < len(names) and depth <= max(map(len, parts))):
+    names = None if by_folder else [algo for algo, _ in runs.values()]
+    for depth in range(1, max(map(len, parts)) + 1):
+        if names is not None and len(set(names)) == len(names):
+            break
         names = ["/".join(p[-depth:]) for p in parts]
-        depth += 1
     return names
 
 

@@ -340,6 +340,13 @@ def save_policies(path: str, stacked: dict, hp_overrides: dict, algorithm: str, 
         json.dump({"algorithm": algorithm, "hp": hp_overrides, "hparams": full, **(meta or {})}, f, indent=2)
 
 
+def _recorded_settings(meta: dict) -> dict:
+    """The settings a policy.json (or a run's config.json) records, the algorithm aside: every
+    resolved one (`hparams`) where the file has them, with the given ones (`hp`) over them; files
+    written before 2026-12-22 have only `hp`, the rest being the defaults of today's code."""
+    return {k: v for k, v in {**(meta.get("hparams") or {}), **(meta.get("hp") or {})}.items() if k != "algorithm"}
+
+
 def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
     """-> (hp, stacked params with a leading seed axis, the policy.json contents)."""
     meta_path = os.path.join(path, "policy.json")
@@ -348,10 +355,7 @@ def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
         raise FileNotFoundError(f"{path} is not a policy folder (needs policy.json and params.msgpack)")
     with open(meta_path) as f:
         meta = json.load(f)
-    # every setting where the file records them (`hparams`), else the defaults of today's code with
-    # the settings given (files written before 2026-12-22)
-    recorded = {**meta.get("hparams", {}), **meta.get("hp", {})}
-    hp_fields = {k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items() if k != "algorithm"}
+    hp_fields = {k: tuple(v) if isinstance(v, list) else v for k, v in _recorded_settings(meta).items()}
     unknown = sorted(set(hp_fields) - {f.name for f in dataclasses.fields(agents.HParams)})
     if unknown:
         raise ValueError(f"{path}: policy.json has settings this version of HParams does not know: {', '.join(unknown)}")
@@ -373,8 +377,7 @@ def policy_name(meta: dict) -> str:
     `feature_sizes=16-16`). Its first word is always the algorithm (`algorithm_of`)."""
     default = agents.HParams()
     as_set = lambda v: tuple(v) if isinstance(v, list) else v
-    given = {**(meta.get("hparams") or {}), **(meta.get("hp") or {})}
-    changed = {k: v for k, v in given.items() if k != "algorithm" and as_set(v) != getattr(default, k, object())}
+    changed = {k: v for k, v in _recorded_settings(meta).items() if as_set(v) != getattr(default, k, object())}
     show = lambda v: "-".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
     return " ".join([meta["algorithm"], ",".join(f"{k}={show(v)}" for k, v in sorted(changed.items()))]).strip()
 
