@@ -28,7 +28,7 @@ from jaxnav.rl import agents, distributed, evaluation, training
 
 training.use_every_core()  # before any jax computation
 
-SHIPPED_WORLD = "v0"  # the world whose policies eval.py and the scripts use by default
+SHIPPED_WORLD = "v2"  # the world whose policies eval.py and the scripts use by default
 DEFAULT_POLICIES = os.path.join("results", "policies", SHIPPED_WORLD)  # results/policies/<world>/<algo>/
 TABLE_PLANNING = ("spl", "goal_rate_solvable")  # printed; eval.json also has goal_rate_unsolvable
 REFERENCE_ALGO = "reference"  # its `algo` in eval.csv

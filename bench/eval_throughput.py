@@ -6,7 +6,7 @@ and the projected time of the paper's whole protocol (3 algorithms x 10 seeds x 
     python bench/eval_throughput.py                        # 3,000 episodes, shipped policies
     python bench/eval_throughput.py --episodes 1000 --compare
 
-Episode lengths decide the cost, so trained policies are timed where `results/policies/v0/ALGO`
+Episode lengths decide the cost, so trained policies are timed where `results/policies/v2/ALGO`
 (eval.py's default folder) exists; otherwise freshly initialised ones, which crash early and are flagged "untrained".
 `--compare` also times one seed in the previous scheme, batches of `--slots` episodes that each
 wait for their longest episode (`evaluation.rollouts`), in the same process.

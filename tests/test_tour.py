@@ -39,7 +39,7 @@ def test_the_tour_commands_train_plot_and_evaluate(tmp_path):
     assert len(rows) == 1 + 2 * 2  # header + 2 evaluations x 2 seeds
     assert (out / "policy" / "policy.json").exists() and (out / "curves.png").stat().st_size > 10_000
     report = json.loads((out / "eval" / "eval.json").read_text())
-    assert sorted(report["results"]["dynamic-v0"]) == ["sac", "tao_td3", "td3"]
+    assert sorted(report["results"]["dynamic-v2"]) == ["sac", "tao_td3", "td3"]
 
 
 def test_the_tour_environment_example_runs_verbatim():
