@@ -22,39 +22,44 @@ done
 # plot_eval.py: first the main comparison with the map-aware reference, as soon as part 1 has trained.
 python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac --policies results/policies/v2 \
   --out results/eval/v2
+# How seed 0's episodes end (wrap-arounds among the collisions), and whether TAO-TD3 uses its window:
+# the same policy with the past cut off (padded as at reset).
+python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac --env static3-v2 training-v2 \
+  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
+python scripts/memory_ablation.py --policies results/policies/v2/tao_td3 --env training-v2 static3-v2 dynamic-v2 \
+  --keep 20 1 --episodes 3000 --out results/eval/memory_ablation_v2_tao_td3.json
+# Fig. 5 of the paper for the three (trajectories), and the README's GIF for the shipped (v2)
+# policies: TAO-TD3's first seed among moving obstacles.
+mkdir -p results/figures/v2
+for env in static2 static3 dynamic; do
+  python scripts/plot_trajectories.py --policies results/policies/v2 --algos tao_td3 td3 sac --env "$env-v2" \
+    --out "results/figures/v2/trajectories_$env.png"
+done
+python scripts/plot_trajectories.py --policies results/policies/v2 --env dynamic-v2 --algos tao_td3 \
+  --gif results/figures/v2/episode.gif
 
 # Part 2, the two memory baselines (settings fixed and committed in 45e4a5a, 2026-12-22, before
 # either trained): memory without recurrence (TD3 on the flattened 20-observation window) and
 # recurrence without memory (TAO-TD3's network and settings, a window of one observation).
 bash scripts/train_and_ship.sh v2 "$RUNS" td3_stacked --algo td3_stacked
 bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
-# Their Monte Carlo (TAO-TD3 at H = 1 is named `tao_td3 history=1`; the reference is in the first file).
+# Their Monte Carlo (TAO-TD3 at H = 1 is named `tao_td3 history=1`; the reference is in the first
+# file), census and window cut, as above.
 python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3_stacked --no-reference \
   --policies results/policies/v2/td3_stacked results/policies/v2/tao_td3_h1 --out results/eval/v2_memory
+python scripts/census.py --policies results/policies/v2/td3_stacked results/policies/v2/tao_td3_h1 \
+  --algos tao_td3 td3_stacked --env static3-v2 training-v2 --episodes 1000 --seed 0 --policy-seed 0 \
+  --out results/eval/census_v2_memory.json
+python scripts/memory_ablation.py --policies results/policies/v2/td3_stacked --env training-v2 static3-v2 dynamic-v2 \
+  --keep 20 1 --episodes 3000 --out results/eval/memory_ablation_v2_td3_stacked.json
 
-# Does each agent with a window use it? The same policies with the past cut off (padded as at reset).
-for name in tao_td3 td3_stacked; do
-  python scripts/memory_ablation.py --policies "results/policies/v2/$name" --env training-v2 static3-v2 dynamic-v2 \
-    --keep 20 1 --episodes 3000 --out "results/eval/memory_ablation_v2_$name.json"
-done
-python scripts/census.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 --algos tao_td3 td3 sac td3_stacked --env static3-v2 training-v2 \
-  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
+# All five side by side: the tables, Fig. 3 and 4, and Fig. 5 for the memory question (TAO-TD3
+# against TD3, the stacked-window TD3 and TAO-TD3 at H = 1, dashed).
 python scripts/report_tables.py --eval results/eval/v2/eval.json results/eval/v2_memory/eval.json \
   --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac results/runs/v2/td3_stacked \
   results/runs/v2/tao_td3_h1 > results/tables_v2.md
-
-# Fig. 3, 4 and 5 of the paper for world v2 (learning curves, Monte Carlo rates, trajectories).
-mkdir -p results/figures/v2
 python scripts/plot_learning_curves.py results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac \
   results/runs/v2/td3_stacked results/runs/v2/tao_td3_h1 --smooth 5 --out results/figures/v2/learning_curves.png
 python scripts/plot_eval.py results/eval/v2/eval.json results/eval/v2_memory/eval.json --out results/figures/v2/monte_carlo.png
-for env in static2 static3 dynamic; do
-  python scripts/plot_trajectories.py --policies results/policies/v2 --algos tao_td3 td3 sac --env "$env-v2" \
-    --out "results/figures/v2/trajectories_$env.png"
-done
-# Fig. 5 for the memory question: TAO-TD3 against TD3, the stacked-window TD3 and TAO-TD3 at H = 1 (dashed).
 python scripts/plot_trajectories.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
   --algos tao_td3 td3 td3_stacked --env dynamic-v2 --out results/figures/v2/trajectories_memory_dynamic.png
-# The README's GIF for the shipped (v2) policies: TAO-TD3's first seed among moving obstacles.
-python scripts/plot_trajectories.py --policies results/policies/v2 --env dynamic-v2 --algos tao_td3 \
-  --gif results/figures/v2/episode.gif
