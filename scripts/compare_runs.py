@@ -19,7 +19,7 @@ policies'. Several B files (one agent against each of several others) give one t
 `B − A` per B:
 
     python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2/eval.json:td3 \
-        results/eval/v2/eval.json:sac results/eval/v2_memory/eval.json:td3_stacked
+        results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
 
 A report from before world versions names v0 scenarios bare; they are read as v0. Where
 both files have them (eval.py since levels are planned), SPL and the goal rate among the solvable

@@ -17,8 +17,8 @@ RUNS=${1:-results/runs/v2}
 for algo in td3 sac tao_td3; do
   bash scripts/train_and_ship.sh v2 "$RUNS" "$algo" --algo "$algo"
 done
-# The Monte Carlo, in two files on the same episodes (--seed 0 fixes every episode's map, start, goal
-# and noise, whatever the policies), read side by side by compare_runs.py, report_tables.py and
+# The Monte Carlo, one file for part 1 and one per memory baseline, all on the same episodes (--seed 0
+# fixes every episode's map, start, goal and noise, whatever the policies), read side by side by compare_runs.py, report_tables.py and
 # plot_eval.py: first the main comparison with the map-aware reference, as soon as part 1 has trained.
 python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac --policies results/policies/v2 \
   --out results/eval/v2
@@ -40,26 +40,29 @@ python scripts/plot_trajectories.py --policies results/policies/v2 --env dynamic
 
 # Part 2, the two memory baselines (settings fixed and committed in 45e4a5a, 2026-12-22, before
 # either trained): memory without recurrence (TD3 on the flattened 20-observation window) and
-# recurrence without memory (TAO-TD3's network and settings, a window of one observation).
+# recurrence without memory (TAO-TD3's network and settings, a window of one observation). Each
+# one's Monte Carlo (the reference is in the first file), census and window cut as soon as it has
+# trained; TAO-TD3 at H = 1 is named `tao_td3 history=1`.
 bash scripts/train_and_ship.sh v2 "$RUNS" td3_stacked --algo td3_stacked
-bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
-# Their Monte Carlo (TAO-TD3 at H = 1 is named `tao_td3 history=1`; the reference is in the first
-# file), census and window cut, as above.
-python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3_stacked --no-reference \
-  --policies results/policies/v2/td3_stacked results/policies/v2/tao_td3_h1 --out results/eval/v2_memory
-python scripts/census.py --policies results/policies/v2/td3_stacked results/policies/v2/tao_td3_h1 \
-  --algos tao_td3 td3_stacked --env static3-v2 training-v2 --episodes 1000 --seed 0 --policy-seed 0 \
-  --out results/eval/census_v2_memory.json
+python eval.py --episodes 3000 --env all-v2 --algos td3_stacked --no-reference \
+  --policies results/policies/v2/td3_stacked --out results/eval/v2_td3_stacked
+python scripts/census.py --policies results/policies/v2/td3_stacked --algos td3_stacked --env static3-v2 training-v2 \
+  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2_td3_stacked.json
 python scripts/memory_ablation.py --policies results/policies/v2/td3_stacked --env training-v2 static3-v2 dynamic-v2 \
   --keep 20 1 --episodes 3000 --out results/eval/memory_ablation_v2_td3_stacked.json
+bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
+python eval.py --episodes 3000 --env all-v2 --algos tao_td3 --no-reference \
+  --policies results/policies/v2/tao_td3_h1 --out results/eval/v2_tao_td3_h1
+python scripts/census.py --policies results/policies/v2/tao_td3_h1 --algos tao_td3 --env static3-v2 training-v2 \
+  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2_tao_td3_h1.json
 
 # All five side by side: the tables, Fig. 3 and 4, and Fig. 5 for the memory question (TAO-TD3
 # against TD3, the stacked-window TD3 and TAO-TD3 at H = 1, dashed).
-python scripts/report_tables.py --eval results/eval/v2/eval.json results/eval/v2_memory/eval.json \
+python scripts/report_tables.py --eval results/eval/v2/eval.json results/eval/v2_td3_stacked/eval.json results/eval/v2_tao_td3_h1/eval.json \
   --runs results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac results/runs/v2/td3_stacked \
   results/runs/v2/tao_td3_h1 > results/tables_v2.md
 python scripts/plot_learning_curves.py results/runs/v2/tao_td3 results/runs/v2/td3 results/runs/v2/sac \
   results/runs/v2/td3_stacked results/runs/v2/tao_td3_h1 --smooth 5 --out results/figures/v2/learning_curves.png
-python scripts/plot_eval.py results/eval/v2/eval.json results/eval/v2_memory/eval.json --out results/figures/v2/monte_carlo.png
+python scripts/plot_eval.py results/eval/v2/eval.json results/eval/v2_td3_stacked/eval.json results/eval/v2_tao_td3_h1/eval.json --out results/figures/v2/monte_carlo.png
 python scripts/plot_trajectories.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
   --algos tao_td3 td3 td3_stacked --env dynamic-v2 --out results/figures/v2/trajectories_memory_dynamic.png
