@@ -81,8 +81,9 @@ def main() -> None:
             s = [report["results"][e].get(algo, {}).get("summary", {}).get(metric, {}) for e in envs]
             mean = [np.nan if v.get("mean") is None else v["mean"] for v in s]
             err = [np.nan if v.get("ci95") is None else v["ci95"] for v in s]
+            variant = algo != algorithm_of(algo)
             ax.bar(offset, mean, width, yerr=err, color=COLORS.get(algorithm_of(algo), "0.5"), label=algo, capsize=3,
-                   hatch=None if algo == algorithm_of(algo) else "..", edgecolor="white" if algo != algorithm_of(algo) else None)
+                   hatch=".." if variant else None, edgecolor="white" if variant else None)
         ax.set_xticks(x, envs)
         ax.set_title(title)
     if planned and report.get("planning"):

@@ -13,21 +13,24 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${1:-results/runs/v2}
+# How seed 0's episodes end (wrap-arounds among the collisions): census POLICIES ALGOS OUT
+census() { python scripts/census.py --policies "$1" --algos $2 --env static3-v2 training-v2 \
+  --episodes 1000 --seed 0 --policy-seed 0 --out "results/eval/$3"; }
+# Does an agent with a window use it? The same policy with the past cut off (padded as at reset).
+window_cut() { python scripts/memory_ablation.py --policies "results/policies/v2/$1" --env training-v2 static3-v2 \
+  dynamic-v2 --keep 20 1 --episodes 3000 --out "results/eval/memory_ablation_v2_$1.json"; }
 
 for algo in td3 sac tao_td3; do
   bash scripts/train_and_ship.sh v2 "$RUNS" "$algo" --algo "$algo"
 done
 # The Monte Carlo, one file for part 1 and one per memory baseline, all on the same episodes (--seed 0
-# fixes every episode's map, start, goal and noise, whatever the policies), read side by side by compare_runs.py, report_tables.py and
-# plot_eval.py: first the main comparison with the map-aware reference, as soon as part 1 has trained.
+# fixes every episode's map, start, goal and noise, whatever the policies), read side by side by
+# compare_runs.py, report_tables.py and plot_eval.py: first the main comparison with the map-aware
+# reference, as soon as part 1 has trained.
 python eval.py --episodes 3000 --env all-v2 --algos tao_td3 td3 sac --policies results/policies/v2 \
   --out results/eval/v2
-# How seed 0's episodes end (wrap-arounds among the collisions), and whether TAO-TD3 uses its window:
-# the same policy with the past cut off (padded as at reset).
-python scripts/census.py --policies results/policies/v2 --algos tao_td3 td3 sac --env static3-v2 training-v2 \
-  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2.json
-python scripts/memory_ablation.py --policies results/policies/v2/tao_td3 --env training-v2 static3-v2 dynamic-v2 \
-  --keep 20 1 --episodes 3000 --out results/eval/memory_ablation_v2_tao_td3.json
+census results/policies/v2 "tao_td3 td3 sac" census_v2.json
+window_cut tao_td3
 # Fig. 5 of the paper for the three (trajectories), and the README's GIF for the shipped (v2)
 # policies: TAO-TD3's first seed among moving obstacles.
 mkdir -p results/figures/v2
@@ -46,15 +49,12 @@ python scripts/plot_trajectories.py --policies results/policies/v2 --env dynamic
 bash scripts/train_and_ship.sh v2 "$RUNS" td3_stacked --algo td3_stacked
 python eval.py --episodes 3000 --env all-v2 --algos td3_stacked --no-reference \
   --policies results/policies/v2/td3_stacked --out results/eval/v2_td3_stacked
-python scripts/census.py --policies results/policies/v2/td3_stacked --algos td3_stacked --env static3-v2 training-v2 \
-  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2_td3_stacked.json
-python scripts/memory_ablation.py --policies results/policies/v2/td3_stacked --env training-v2 static3-v2 dynamic-v2 \
-  --keep 20 1 --episodes 3000 --out results/eval/memory_ablation_v2_td3_stacked.json
+census results/policies/v2/td3_stacked td3_stacked census_v2_td3_stacked.json
+window_cut td3_stacked
 bash scripts/train_and_ship.sh v2 "$RUNS" tao_td3_h1 --algo tao_td3 --history 1
 python eval.py --episodes 3000 --env all-v2 --algos tao_td3 --no-reference \
   --policies results/policies/v2/tao_td3_h1 --out results/eval/v2_tao_td3_h1
-python scripts/census.py --policies results/policies/v2/tao_td3_h1 --algos tao_td3 --env static3-v2 training-v2 \
-  --episodes 1000 --seed 0 --policy-seed 0 --out results/eval/census_v2_tao_td3_h1.json
+census results/policies/v2/tao_td3_h1 tao_td3 census_v2_tao_td3_h1.json
 
 # All five side by side: the tables, Fig. 3 and 4, and Fig. 5 for the memory question (TAO-TD3
 # against TD3, the stacked-window TD3 and TAO-TD3 at H = 1, dashed).
