@@ -45,6 +45,9 @@ from jaxnav.env.scenarios import full_name, split_name  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
 PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}
+# Settings a run may change and still be the paper's algorithm (how it is built, not what it is);
+# any other (`--history 1`, a learning rate) makes it a variant the paper has no figure for.
+OURS_TO_CHOOSE = {"backbone", "precision"}
 LOWER_IS_BETTER = {"collision_rate", "timeout_rate", "time_to_goal", "path_length"}
 NO_BEST = {"path_length", "goal_rate_unsolvable"}  # shorter is not better when it comes with fewer successes
 HEADINGS = {"velocity": " (over successful episodes)", "time_to_goal": " (over successful episodes)",
@@ -85,6 +88,13 @@ def run_rows(run: str) -> tuple[str, list[dict]]:
         algo = json.load(f)["algorithm"]
     with open(os.path.join(run, "metrics.csv"), newline="") as f:
         return algo, list(csv.DictReader(f))
+
+
+def paper_end(run: str, algo: str) -> str:
+    """The paper's end-of-training goal / collision for the run's algorithm, '–' for a variant."""
+    with open(os.path.join(run, "config.json")) as f:
+        changed = set(json.load(f).get("hp") or {})
+    return PAPER_END.get(algo, "–") if changed <= OURS_TO_CHOOSE else "–"
 
 
 def run_labels(runs: dict[str, tuple[str, list[dict]]], by_folder: bool = False) -> list[str]:
@@ -196,10 +206,10 @@ def main() -> None:
         print("|---|---|---|---|---|---|")
         runs = {run: run_rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
         names = run_labels(runs)
-        for name, (algo, rows) in zip(names, runs.values()):
+        for name, (run, (algo, rows)) in zip(names, runs.items()):
             r = end_of_training(rows, args.last)
             print(f"| {name} | {r['episodes'][0]}–{r['episodes'][1]} | {fmt(r['goal_rate'])} | "
-                  f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {PAPER_END.get(algo, '–')} |")
+                  f"{fmt(r['collision_rate'])} | {fmt(r['timeout_rate'])} | {paper_end(run, algo)} |")
         print()
         print(f"### In-training evaluations, blocks of {args.block} episodes (same maps for every run)\n")
         table = [blocks(rows, args.block) for _, rows in runs.values()]

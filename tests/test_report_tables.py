@@ -133,6 +133,18 @@ def test_runs_of_one_algorithm_are_told_apart_by_their_folders(tmp_path):
     assert not any(line.startswith("| sac |") for line in text.splitlines())
 
 
+def test_the_paper_figure_only_beside_the_papers_algorithm(tmp_path):
+    # A backbone or precision is ours to choose; a window of one is a variant the paper never ran.
+    for name, hp in (("tao_td3", {}), ("tao_td3_separate", {"backbone": "separate"}), ("tao_td3_h1", {"history": 1})):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"algorithm": "tao_td3", "hp": hp}))
+        (run / "metrics.csv").write_text("episode,seed,goal_rate,collision_rate,timeout_rate\n100,0,1,0,0\n")
+    text = _run("--runs", *(str(tmp_path / n) for n in ("tao_td3", "tao_td3_separate", "tao_td3_h1")))
+    end = {line.split(" | ")[0][2:]: line.split(" | ")[-1] for line in text.split("\n\n")[1].splitlines()[2:]}
+    assert end == {"tao_td3": "≈ 0.92 / ≈ 0.04 |", "tao_td3_separate": "≈ 0.92 / ≈ 0.04 |", "tao_td3_h1": "– |"}
+
+
 def test_several_eval_files_side_by_side(tmp_path):
     seeds = np.arange(10) / 1000
 
