@@ -105,7 +105,8 @@ def main() -> None:
                 ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(evaluation.algorithm_of(a)), lw=1.8, label=a,
                         linestyle="-" if a == evaluation.algorithm_of(a) else "--")  # a variant: its algorithm's colour, dashed
                 labels.append(f"{a}: {outcome}")
-            ax.set_title(f"{args.env}, episode {i}\n" + ", ".join(labels), fontsize=9)
+            lines = [", ".join(labels[j:j + 2]) for j in range(0, len(labels), 2)]  # two outcomes a line: a panel's width
+            ax.set_title("\n".join([f"{args.env}, episode {i}", *lines]), fontsize=9)
         handles, names = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, names, loc="lower center", ncol=len(names), frameon=False)
         fig.tight_layout(rect=(0, 0.05, 1, 1))

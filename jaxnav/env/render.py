@@ -17,8 +17,9 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from jaxnav.env import geometry  # noqa: E402
 from jaxnav.env.navenv import EnvParams, EnvState, NavEnv  # noqa: E402
 
-# One colour per algorithm, so a reader can match lines and bars across every figure.
-ALGO_COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue", "td3_stacked": "tab:orange"}
+# One colour per algorithm, so a reader can match lines and bars across every figure; none is
+# orange, the colour of moving obstacles in `draw_state`.
+ALGO_COLORS = {"tao_td3": "tab:red", "td3": "tab:green", "sac": "tab:blue", "td3_stacked": "tab:purple"}
 
 
 def draw_state(
