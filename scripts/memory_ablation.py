@@ -9,8 +9,14 @@ observation alone, what TD3 sees, in a form the policy met at the start of every
 episode; so a change in behaviour is the loss of the past, not an unfamiliar input. (Feeding the
 LSTM a shorter sequence instead would also be out of its training distribution.) K = H is the
 plain evaluation. Episodes are the evaluation keys of eval.py: the same maps, starts, goals and
-noise for every K. Prints a markdown table (mean across seeds ± 95% interval) and writes the
-per-seed numbers as JSON.
+noise for every K. Prints a markdown table (mean across seeds ± 95% interval), then, the runs
+being paired (the same seeds on the same episodes), the change each cut makes seed by seed (the
+fewest kept minus all of them, mean ± the 95% t-interval of the per-seed differences, far
+narrower than the two rows' intervals suggest) and the share of episodes won only with the
+window and only without it; and writes the per-seed numbers as JSON. `--from FILE` prints the
+tables of a JSON written earlier, without evaluating:
+
+    python scripts/memory_ablation.py --from results/eval/memory_ablation_v2_tao_td3.json
 """
 import argparse
 import json
@@ -28,6 +34,28 @@ from eval import DEFAULT_POLICIES  # noqa: E402
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 
 
+def print_scenario(name: str, result: dict) -> None:
+    """The table rows of one scenario of the JSON: each K, then the paired change of the fewest kept."""
+    kept = sorted((k for k in result if k.isdigit()), key=int, reverse=True)
+    for k in kept:
+        cells = [f"{s['mean']:.3f} ± {s['ci95']:.3f}" for s in (evaluation.across_seeds(result[k][m]) for m in METRICS)]
+        print(f"| {name} | {k} | " + " | ".join(cells) + " |", flush=True)
+    if len(kept) > 1:
+        full, least = kept[0], kept[-1]
+        change = [evaluation.across_seeds(np.subtract(result[least][m], result[full][m])) for m in METRICS]
+        print(f"| {name} | {least} − {full}, paired | " + " | ".join(f"{c['mean']:+.3f} ± {c['ci95']:.3f}" for c in change) + " |")
+        if "paired" in result:
+            won = result["paired"]
+            print(f"| {name} | won only with {full} / only with {least} | {won['goal_only_with_full']:.3f} / "
+                  f"{won['goal_only_with_least']:.3f} of episodes | | | |", flush=True)
+
+
+def print_header(policies: str, episodes: int, trained: str = "") -> None:
+    print(f"{policies}, {episodes} episodes per scenario{trained}\n")
+    print("| scenario | observations kept | " + " | ".join(METRICS) + " |")
+    print("|---|---|" + "---|" * len(METRICS))
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", default=os.path.join(DEFAULT_POLICIES, "tao_td3"))
@@ -36,7 +64,15 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=3000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="JSON of the results")
+    p.add_argument("--from", dest="source", default=None, help="print the tables of this JSON instead of evaluating")
     args = p.parse_args()
+    if args.source:
+        with open(args.source) as f:
+            out = json.load(f)
+        print_header(out["policies"], out["episodes"])
+        for name, result in out["results"].items():
+            print_scenario(name, result)
+        return
     hp, params, meta = evaluation.load_policies(args.policies)
     if hp.replay_history < 2:
         sys.exit(f"error: {args.policies} holds {hp.algorithm} policies with a window of {hp.replay_history}; "
@@ -46,27 +82,20 @@ def main() -> None:
         sys.exit(f"error: --keep must lie in [1, {hp.history}] (got {bad}) and --episodes >= 1")
     keys = evaluation.episode_keys(args.seed, args.episodes)
     out = {"policies": args.policies, "episodes": args.episodes, "seed": args.seed, "results": {}}
-    print(f"{hp.algorithm} from {args.policies}, {args.episodes} episodes per scenario, trained with H = {hp.history}\n")
-    print("| scenario | observations kept | " + " | ".join(METRICS) + " |")
-    print("|---|---|" + "---|" * len(METRICS))
+    print_header(args.policies, args.episodes, f": {hp.algorithm} trained with H = {hp.history}")
     for name in args.env:
         env, env_params = jaxnav.make(evaluation.scenarios_for([name], meta)[0])  # bare: the policy's world
         goal = {}
         for h in args.keep:
             per_episode = evaluation.evaluate(env, env_params, hp, params, keys, keep=h)
             per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
-            summary = {m: evaluation.across_seeds(per_seed[m]) for m in METRICS}
             goal[h] = per_episode["goal"]
             out["results"].setdefault(name, {})[str(h)] = {m: per_seed[m].tolist() for m in METRICS}
-            cells = [f"{summary[m]['mean']:.3f} ± {summary[m]['ci95']:.3f}" for m in METRICS]
-            print(f"| {name} | {h} | " + " | ".join(cells) + " |", flush=True)
         full, least = max(args.keep), min(args.keep)
         if full != least:  # paired: the same episodes, seed by seed
-            only_full = float(np.mean(goal[full] & ~goal[least]))
-            only_least = float(np.mean(~goal[full] & goal[least]))
-            out["results"][name]["paired"] = {"goal_only_with_full": only_full, "goal_only_with_least": only_least}
-            print(f"| {name} | paired | goal with {full} kept only: {only_full:.3f} of episodes; with {least} kept only: "
-                  f"{only_least:.3f} | | | |", flush=True)
+            out["results"][name]["paired"] = {"goal_only_with_full": float(np.mean(goal[full] & ~goal[least])),
+                                              "goal_only_with_least": float(np.mean(~goal[full] & goal[least]))}
+        print_scenario(name, out["results"][name])
     if args.out:
         os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
         with open(args.out, "w") as f:

@@ -347,3 +347,27 @@ def test_plot_eval_draws_old_and_planned_reports(tmp_path):
         m: across_seeds(0.5 + np.arange(3) / 100) for m in METRICS}}}}}))
     subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), str(old), "--out", str(tmp_path / "old.png")],
                    check=True, capture_output=True)
+
+
+def test_memory_ablation_reprints_a_file_with_the_paired_change(tmp_path):
+    # Seeds that differ a lot from one another but move together under the cut: the paired
+    # interval sees only the per-seed change, the two rows' intervals see the spread of seeds.
+    full = {"goal_rate": [0.5, 0.7, 0.9], "collision_rate": [0.3, 0.2, 0.1], "timeout_rate": [0.2, 0.1, 0.0],
+            "velocity": [0.40, 0.41, float("nan")]}
+    cut = {"goal_rate": [0.45, 0.66, 0.84], "collision_rate": [0.32, 0.23, 0.12], "timeout_rate": [0.23, 0.11, 0.04],
+           "velocity": [0.39, 0.40, 0.42]}
+    path = tmp_path / "ablation.json"
+    path.write_text(json.dumps({"policies": "P", "episodes": 30, "seed": 0, "results": {"dynamic-v2": {
+        "20": full, "1": cut, "paired": {"goal_only_with_full": 0.1, "goal_only_with_least": 0.02}}}}))
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "memory_ablation.py"), "--from", str(path)],
+                         capture_output=True, text=True, check=True).stdout
+    lines = out.splitlines()
+    change = {m: across_seeds(np.subtract(cut[m], full[m])) for m in full}
+    assert f"| dynamic-v2 | 20 | {np.mean(full['goal_rate']):.3f} ± {across_seeds(full['goal_rate'])['ci95']:.3f} |" \
+        in "\n".join(lines)
+    paired = next(line for line in lines if "1 − 20, paired" in line)
+    assert paired == "| dynamic-v2 | 1 − 20, paired | " + " | ".join(
+        f"{change[m]['mean']:+.3f} ± {change[m]['ci95']:.3f}" for m in full) + " |"
+    assert change["goal_rate"]["ci95"] < across_seeds(full["goal_rate"])["ci95"] / 5  # why the pairing matters
+    assert change["velocity"]["n"] == 2  # a seed with no success has no velocity to compare
+    assert "| dynamic-v2 | won only with 20 / only with 1 | 0.100 / 0.020 of episodes | | | |" in lines
