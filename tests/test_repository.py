@@ -8,26 +8,27 @@ import subprocess
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-THIS = os.path.relpath(os.path.abspath(__file__), ROOT).replace(os.sep, "/")
 
 # An absolute path of the development machine: one of these roots at the start of a word (not
-# inside a longer path or a URL, e.g. `results/tmp/` or `https://host/home/`).
+# inside a longer path or a URL: a results folder named tmp, or a URL's home page, pass).
 ABSOLUTE_PATH = re.compile(r"(?<![\w.~/-])/(?:work|root|tmp|home|opt|Users)/")
-# A figure dated by a numbered work period ("session 11", "sessions 12-13", "session-6/7").
+# A figure dated by a numbered work period: the word, singular or plural, then its number (11,
+# 12-13, 6/7).
 WORK_PERIOD = re.compile(r"\bsessions?[\s-]+\d", re.IGNORECASE)
 README_MAX_LINES = 220
 
 
 def _tracked_text_files() -> dict[str, str]:
-    """Path -> text of every tracked file that is text (binaries skipped), but .gitignore and this
-    test, which must name the patterns it looks for."""
+    """Path -> text of every tracked file that is text (binaries skipped), but .gitignore, which
+    names the machine's folders it keeps out. This test is scanned too: its examples are built
+    from parts."""
     try:
         out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
     texts = {}
     for path in out.decode().split("\0"):
-        if not path or path == THIS or os.path.basename(path) == ".gitignore":
+        if not path or os.path.basename(path) == ".gitignore":
             continue
         full = os.path.join(ROOT, path)
         if not os.path.isfile(full):  # deleted in the work tree, not yet committed
@@ -75,16 +76,21 @@ def test_the_readme_stays_a_front_door():
         f"README.md has {len(lines)} lines (at most {README_MAX_LINES}); move the depth to docs/")
 
 
+# The examples are built from parts (P for the leading slash, PERIOD for the word), so that this
+# file, which a reader also sees, names no path of the machine and dates nothing by a work period.
+P, PERIOD = "/", "session"
+
+
 @pytest.mark.parametrize("text, expected", [
-    ("see /work/persist/runs/v1", True), ("(/tmp/wt9)", True), ("`/home/u/x`", True), ("/Users/me/", True),
-    ("results/tmp/x", False), ("https://example.org/home/page", False), ("./opt/x", False), ("~/work/x", False),
+    (f"see {P}work/persist/runs/v1", True), (f"({P}tmp/wt9)", True), (f"`{P}home/u/x`", True), (f"{P}Users/me/", True),
+    (f"results{P}tmp/x", False), (f"https://example.org{P}home/page", False), (f".{P}opt/x", False), (f"~{P}work/x", False),
 ])
 def test_the_path_pattern_finds_absolute_paths_only(text, expected):
     assert bool(ABSOLUTE_PATH.search(text)) is expected
 
 
 @pytest.mark.parametrize("text, expected", [
-    ("in session 11", True), ("Sessions 12-13", True), ("the session-6/7 runs", True), ("session\n12", True),
+    (f"in {PERIOD} 11", True), (f"{PERIOD.title()}s 12-13", True), (f"the {PERIOD}-6/7 runs", True), (f"{PERIOD}\n12", True),
     ("a pytest session, 2 devices", False), ("sessions", False), ("2026-12-14, a31e37b", False),
 ])
 def test_the_work_period_pattern_finds_numbered_work_periods_only(text, expected):
