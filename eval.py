@@ -23,7 +23,7 @@ import jax
 import numpy as np
 
 import jaxnav
-from jaxnav.env import levels, planning, reference, scenarios
+from jaxnav.env import level_plans, levels, planning, reference, scenarios
 from jaxnav.rl import agents, distributed, evaluation, training
 
 training.use_every_core()  # before any jax computation
@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         if lv is None:  # the levels evaluate() would draw from the keys: the same program, the same bits
             lv = evaluation.episode_levels(env, env_params, keys)
         t0 = time.time()
-        plans = evaluation.level_planning(env_params, lv)
+        plans = level_plans.plan_levels(env_params, lv)
         share = evaluation.solvable_share(plans)
         finite = plans["shortest"][plans["solvable"]]
         report["planning"][name] = {

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxnav
-from jaxnav.env import levels, planning, reference
+from jaxnav.env import level_plans, levels, planning, reference
 from jaxnav.rl import evaluation
 
 ENV, P = jaxnav.make("static1-v1")
@@ -28,7 +28,7 @@ def stack(*lvs):
 def fly(env, params, lv, keys):
     """The reference's episodes from a stack of 3 levels: their plans, and `reference.rollout` of each.
     One compiled program for every call of this module (3 levels, the v1 env's sizes)."""
-    plans = evaluation.reference_plans(params, lv)
+    plans = level_plans.reference_plans(params, lv)
     out = _rollouts(env, params, lv, keys, jax.tree.map(jnp.asarray, plans))
     return plans, jax.device_get(out)
 
@@ -78,5 +78,5 @@ def test_the_plan_ignores_dynamic_obstacles():
     base = level(walls, (1.5, 2.0), (8.5, 7.0))
     moving = level(walls + [blocker], (1.5, 2.0), (8.5, 7.0))
     moving = moving.replace(dynamic=moving.dynamic.at[2].set(True))
-    plans = evaluation.reference_plans(P, stack(base, moving))
+    plans = level_plans.reference_plans(P, stack(base, moving))
     jax.tree.map(lambda x: np.testing.assert_array_equal(x[0], x[1]), plans)

@@ -8,7 +8,7 @@ seed and i alone, so every algorithm and every training seed meets the same epis
     table = {m: across_seeds(per_seed[m]) for m in METRICS}        # mean, std, 95% interval across seeds
 
 Whether each episode could be won at all is a property of its level, computed once per level off
-the step path (`level_planning`: `planning.reachable` and `planning.shortest_path_length`); with
+the step path (`jaxnav.env.level_plans.plan_levels`: `planning.reachable` and `planning.shortest_path_length`); with
 it, `seed_metrics` adds SPL and the goal rates among the episodes called solvable and the others
 (`PLANNING_METRICS`). `evaluate_reference` flies the map-aware reference (`jaxnav.env.reference`)
 on the same episodes; `episode_summary` gives its rates with Wilson intervals.
@@ -27,14 +27,14 @@ from jax.sharding import PartitionSpec
 import numpy as np
 from flax import serialization
 
-from jaxnav.env import planning, reference, scenarios
+from jaxnav.env import level_plans, reference, scenarios
 from jaxnav.rl import agents, distributed, tao
 from jaxnav.env.navenv import EnvParams, NavEnv
 from jaxnav.env.levels import Level, num_levels
 from jaxnav.rl.training import Episode, on_each_device, run_episode, seed_sharding
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
-# With `level_planning`'s figures: SPL (over the solvable episodes, S = 0 for a failure), the goal
+# With `level_plans.plan_levels`'s figures: SPL (over the solvable episodes, S = 0 for a failure), the goal
 # rate among the solvable episodes, and among the others (the lattice is conservative: an episode
 # it calls closed may still be won, through a gap it over-closes).
 PLANNING_METRICS = ("spl", "goal_rate_solvable", "goal_rate_unsolvable")
@@ -92,7 +92,7 @@ def seed_metrics(per_episode: dict, dt: float, plans: dict | None = None) -> dic
 
     velocity, time_to_goal and path_length are means over the seed's successful episodes (NaN
     for a seed that never reached the goal); the rates and the return are over all episodes.
-    With `plans` (`level_planning` of the E levels), also `PLANNING_METRICS`:
+    With `plans` (`level_plans.plan_levels` of the E levels), also `PLANNING_METRICS`:
 
     - spl: the mean over the solvable episodes i of S_i · ℓ̂_i / max(ℓ_i, ℓ̂_i), S_i = 1 when the
       goal was reached and 0 otherwise, ℓ_i the path flown, ℓ̂_i the shortest path's length
@@ -190,45 +190,6 @@ def episode_summary(per_episode: dict, dt: float, plans: dict | None = None) -> 
 # ---------------------------------------------------------------- levels: solvable, ℓ̂, plans
 
 
-def _level_figures(level, params):
-    solvable = planning.reachable(level, params)
-    # The field is the cost (10-20 ms a level on one CPU core); a closed level skips it.
-    shortest = jax.lax.cond(solvable, lambda: planning.shortest_path_length(level, params), lambda: jnp.float32(jnp.inf))
-    return {"solvable": solvable, "shortest": shortest}
-
-
-_level_figures_jit = jax.jit(_level_figures)
-_reference_plan_jit = jax.jit(reference.plan)
-
-
-def map_levels(fn, levels: Level, params: EnvParams, batch: int = 1):
-    """`fn(level, params)` of every level of a set (leading (E,) axis) -> its outputs stacked, NumPy.
-    `batch` levels at a time under `vmap` (the last batch padded by repeating a level); batch 1 runs
-    one jitted level after another. On the CPU one at a time is fastest: planning's fields are
-    `while_loop`s, which under `vmap` run every level as long as the slowest one and slowed a
-    batch of 16 to 4-5x the time per level (128 training-v1 levels; 2026-12-22, AMD EPYC). Compiled once per env
-    sizes whatever E is."""
-    host = jax.device_get(levels)
-    E = num_levels(host)
-    if batch <= 1:
-        outs = [fn(jax.tree.map(lambda x: x[i], host), params) for i in range(E)]
-        return jax.tree.map(lambda *xs: np.stack(xs), *jax.device_get(outs))
-    many = jax.jit(jax.vmap(fn, in_axes=(0, None)))
-    outs = []
-    for lo in range(0, E, batch):
-        idx = np.minimum(np.arange(lo, lo + batch), E - 1)
-        outs.append(jax.tree.map(lambda x: x[: min(batch, E - lo)], many(jax.tree.map(lambda x: x[idx], host), params)))
-    return jax.tree.map(lambda *xs: np.concatenate(xs), *jax.device_get(outs))
-
-
-def level_planning(params: EnvParams, levels: Level, batch: int = 1) -> dict:
-    """Per level of a set (E,): `solvable` (bool, `planning.reachable`: True proves the level
-    solvable among its static obstacles; conservative, so a level called closed may be open) and
-    `shortest` (float, m: `planning.shortest_path_length`, ℓ̂ ≥ ℓ*, inf where not solvable).
-    Computed once per level, off the step path; see `map_levels` for `batch`."""
-    return map_levels(_level_figures_jit, levels, params, batch)
-
-
 def solvable_share(plans: dict) -> dict:
     """The share of the levels called solvable -> {mean, low, high (Wilson 95%), solvable, n}: a
     property of the levels, the same for every policy evaluated on them."""
@@ -236,11 +197,6 @@ def solvable_share(plans: dict) -> dict:
     k, n = int(solvable.sum()), int(solvable.size)
     low, high = wilson(k, n)
     return {"mean": k / n if n else math.nan, "low": low, "high": high, "solvable": k, "n": n}
-
-
-def reference_plans(params: EnvParams, levels: Level, batch: int = 1) -> reference.Plan:
-    """`reference.plan` of every level (E,) -> a stack of plans (NumPy leaves); see `map_levels`."""
-    return map_levels(_reference_plan_jit, levels, params, batch)
 
 
 def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: Level | None = None,
@@ -253,7 +209,7 @@ def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: 
         levels = episode_levels(env, params, keys)
     elif num_levels(levels) != keys.shape[0]:
         raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
-    plans = reference_plans(params, levels) if plans is None else plans
+    plans = level_plans.reference_plans(params, levels) if plans is None else plans
     out = _stream_reference(env, params, keys, levels, jax.tree.map(jnp.asarray, plans), min(slots, keys.shape[0]))
     out = {k: np.asarray(v) for k, v in out.items()}
     out.update(margin=np.asarray(plans.margin), start_cost=np.asarray(plans.start_cost))
