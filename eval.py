@@ -19,7 +19,6 @@ import os
 import sys
 import time
 
-import jax
 import numpy as np
 
 import jaxnav
@@ -126,7 +125,6 @@ def main(argv: list[str] | None = None) -> int:
                    "policy trained with other settings than the defaults is named by them, e.g. 'tao_td3 history=1'")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: fixes every episode's map, start, goal and noise")
     p.add_argument("--out", default=os.path.join("results", "eval"), help="output folder")
-    p.add_argument("--latency", action="store_true", help="also time one action, batch 1 and batch 1024")
     p.add_argument("--reference", action=argparse.BooleanOptionalAction, default=True,
                    help=f"also fly the map-aware reference on the same episodes: the row '{reference.NAME}'")
     distributed.add_arguments(p)
@@ -246,13 +244,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.reference:
         print(f"{REFERENCE_LABEL}: a planner-follower that knows the static map (jaxnav.env.reference); not a "
               "learned policy, no sensor; on dynamic-* it does not see the moving obstacles")
-    if args.latency:
-        report["latency_ms"] = {}
-        for algo, (hp, params, _) in loaded.items():
-            one = jax.tree.map(lambda x: x[0], params)
-            lat = {b: 1e3 * evaluation.action_latency(hp, one, b) for b in (1, 1024)}
-            report["latency_ms"][algo] = {"batch1": lat[1], "batch1024_per_action": lat[1024] / 1024}
-            print(f"latency {algo:>8}: {lat[1]:.3f} ms per action at batch 1, {lat[1024] / 1024 * 1e3:.2f} µs per action at batch 1024")
     if not distributed.is_main():
         return 0
     os.makedirs(args.out, exist_ok=True)

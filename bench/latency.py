@@ -14,13 +14,40 @@ bfloat16 / float32 speed-up. The paper reports ≈0.3 ms for TD3 and SAC and ≈
 import argparse
 import os
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxnav.rl import agents, evaluation, networks  # noqa: E402
+from jaxnav.rl import agents, evaluation, networks, tao  # noqa: E402
+
+
+def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200, stepwise: bool = True) -> float:
+    """Median seconds of one jitted, warm deterministic action for each of `batch` UAVs, with the
+    window's update that comes with it (what episode loops and a flying UAV pay). Independent of
+    the weights' values. `stepwise`: the new observation's row pushed into the window of rows, then
+    the action (`agents.window_policy`); else the observation pushed into the window of
+    observations, then `agents.act` on it."""
+    obs = jnp.full((batch, hp.obs_dim), 0.5)
+    pi = agents.window_policy(params, False, hp) if stepwise else tao.as_window_policy(
+        lambda window, key: agents.act(params, window, key, False, hp))
+
+    def one(rows, o):
+        rows = tao.push_window(rows, pi.row(o))
+        return rows, pi.act(rows, jax.random.PRNGKey(0))
+
+    step = jax.jit(jax.vmap(one))
+    rows = jax.vmap(lambda o: tao.init_window(pi.row(o), hp.history))(obs)
+    jax.block_until_ready(step(rows, obs))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(step(rows, obs))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def main() -> None:
@@ -40,8 +67,8 @@ def main() -> None:
             for _ in range(args.rounds):
                 for acting in rounds:  # alternating, so that a slow stretch of a shared machine hits both
                     stepwise = acting == "step"
-                    rounds[acting].append((evaluation.action_latency(hp, params, 1, stepwise=stepwise),
-                                           evaluation.action_latency(hp, params, 1024, repeats=50, stepwise=stepwise)))
+                    rounds[acting].append((action_latency(hp, params, 1, stepwise=stepwise),
+                                           action_latency(hp, params, 1024, repeats=50, stepwise=stepwise)))
             for acting, r in rounds.items():
                 one, many = np.median(np.array(r), axis=0)
                 times[algo, precision, acting] = (one, many)

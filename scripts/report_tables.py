@@ -15,7 +15,8 @@
   interval from the residuals (clear of 0: the curve was still moving when training stopped);
 * wall-clock of each run, segment by segment, from the progress lines of its `stdout.log` (the
   output of train.py, copied beside the run's logs) where there is one;
-* latency per action (when eval.py ran with --latency), beside the paper's A100 figures.
+* latency per action (in files of eval.py's former --latency; bench/latency.py times it now), beside
+  the paper's A100 figures.
 
 From files written since the levels are planned (older files simply lack these): SPL and the goal
 rates among the episodes called solvable and unsolvable become tables like the other metrics, a

@@ -36,7 +36,7 @@ python scripts/render_scenarios.py
 python scripts/world_stats.py --maps 300 --reach-maps 2500 --out results/worlds.md
 python scripts/plot_learning_curves.py results/runs/tao_td3 results/runs/td3 results/runs/sac --smooth 5 \
   --out results/figures/learning_curves.png
-python eval.py --episodes 3000 --env all --policies results/policies/v0 --out results/eval --latency
+python eval.py --episodes 3000 --env all --policies results/policies/v0 --out results/eval
 python scripts/plot_eval.py results/eval/eval.json --out results/figures/monte_carlo.png
 for env in static2 static3 dynamic; do
   python scripts/plot_trajectories.py --policies results/policies/v0 --env "$env" \

@@ -143,12 +143,12 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     out = tmp_path / "out"
     compiled = evaluation._evaluate._cache_size()
     assert eval_cli.main(["--episodes", "4", "--env", "static1", "dynamic", "--policies", str(tmp_path / "pol"),
-                          "--out", str(out), "--latency"]) == 0
+                          "--out", str(out)]) == 0
     assert evaluation._evaluate._cache_size() == compiled + 1  # both scenarios share one program
     report = json.loads((out / "eval.json").read_text())
     res = report["results"]["static1-v0"]["td3"]  # a policy.json without a world is from v0
     assert len(res["per_seed"]["goal_rate"]) == 2
-    assert 0 < report["latency_ms"]["td3"]["batch1"] < 1000
+    assert "latency_ms" not in report  # timed by bench/latency.py
     for s in range(2):
         total = sum(res["per_seed"][m][s] for m in ("goal_rate", "collision_rate", "timeout_rate"))
         assert abs(total - 1.0) < 1e-9
@@ -180,6 +180,20 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     meta = tmp_path / "pol" / "td3" / "policy.json"
     meta.write_text(json.dumps({"algorithm": "tao_td3", "hp": {}}))
     assert eval_cli.main(["--policies", pol, "--episodes", "2", "--env", "static1"]) == 2
+
+
+def test_bench_latency_times_one_action_of_a_policy():
+    import importlib.util
+    import os
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "bench", "latency.py")
+    spec = importlib.util.spec_from_file_location("bench_latency", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    hp = agents.HParams(algorithm="td3", feature_sizes=(8,), head_sizes=(8,))
+    params = evaluation.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
+    for stepwise in (True, False):
+        assert 0 < bench.action_latency(hp, params, 2, repeats=3, stepwise=stepwise) < 1.0
 
 
 def test_a_policy_is_named_by_its_algorithm_and_the_settings_that_are_not_the_defaults():

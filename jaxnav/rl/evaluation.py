@@ -439,30 +439,3 @@ def _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding):
         return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots, levels))(stacked)
     same = PartitionSpec()  # every device meets every episode; each runs its own seeds
     return on_each_device(seeds, sharding, (sharding.spec, same, same, same))(stacked, params, keys, levels)
-
-
-def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200, stepwise: bool = True) -> float:
-    """Median seconds of one jitted, warm deterministic action for each of `batch` UAVs, with the
-    window's update that comes with it (what episode loops and a flying UAV pay). Independent of
-    the weights' values. `stepwise`: the new observation's row pushed into the window of rows, then
-    the action (`agents.window_policy`); else the observation pushed into the window of
-    observations, then `agents.act` on it."""
-    import time
-
-    obs = jnp.full((batch, hp.obs_dim), 0.5)
-    pi = agents.window_policy(params, False, hp) if stepwise else tao.as_window_policy(
-        lambda window, key: agents.act(params, window, key, False, hp))
-
-    def one(rows, o):
-        rows = tao.push_window(rows, pi.row(o))
-        return rows, pi.act(rows, jax.random.PRNGKey(0))
-
-    step = jax.jit(jax.vmap(one))
-    rows = jax.vmap(lambda o: tao.init_window(pi.row(o), hp.history))(obs)
-    jax.block_until_ready(step(rows, obs))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(step(rows, obs))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
