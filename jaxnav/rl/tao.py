@@ -18,35 +18,11 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+# The window's definition lives on the environment side, where `ObservationWindow` gives it to any
+# agent; TAO-TD3, its replay buffer and the episode loops use these same functions.
+from jaxnav.env.wrappers import init_window, push_window, reset_window_where
 
-def init_window(obs: jax.Array, history: int) -> jax.Array:
-    """Window at episode step 0: ``history`` copies of ``obs``.
-
-    Args:
-      obs: ``(obs_dim,)`` initial observation ``o_0``.
-      history: static window length ``H >= 1``.
-
-    Returns:
-      ``(H, obs_dim)`` window, same dtype as ``obs``.
-    """
-    if not isinstance(history, int) or history < 1:
-        raise ValueError(f"history must be an int >= 1, got {history!r}")
-    obs = jnp.asarray(obs)
-    return jnp.broadcast_to(obs[None, :], (history,) + obs.shape)
-
-
-def push_window(window: jax.Array, obs: jax.Array) -> jax.Array:
-    """FIFO push: drop the oldest (first) row, append ``obs`` as the newest (last) row.
-
-    Args:
-      window: ``(H, obs_dim)`` current window, oldest row first.
-      obs: ``(obs_dim,)`` new observation.
-
-    Returns:
-      ``(H, obs_dim)`` new window.
-    """
-    obs = jnp.asarray(obs, dtype=window.dtype)
-    return jnp.concatenate([window[1:], obs[None, :]], axis=0)
+__all__ = ["init_window", "push_window", "reset_window_where", "forget_past", "WindowPolicy", "as_window_policy"]
 
 
 def forget_past(window: jax.Array, keep: int) -> jax.Array:
@@ -65,24 +41,6 @@ def forget_past(window: jax.Array, keep: int) -> jax.Array:
     if not 1 <= keep <= h:
         raise ValueError(f"keep must lie in [1, {h}], got {keep!r}")
     return window[jnp.maximum(jnp.arange(h), h - keep)]
-
-
-def reset_window_where(done: jax.Array, window: jax.Array, obs: jax.Array) -> jax.Array:
-    """Auto-reset helper: ``init_window(obs)`` where ``done`` else ``push_window(window, obs)``.
-
-    Use it after an auto-resetting env step, where ``obs`` is already the first observation
-    of the next episode when ``done`` is true.
-
-    Args:
-      done: scalar bool.
-      window: ``(H, obs_dim)``.
-      obs: ``(obs_dim,)``.
-
-    Returns:
-      ``(H, obs_dim)``.
-    """
-    fresh = init_window(obs, window.shape[0]).astype(window.dtype)
-    return jnp.where(done, fresh, push_window(window, obs))
 
 
 class WindowPolicy(NamedTuple):

@@ -1,0 +1,297 @@
+"""Train agents of another JAX library (rejax) on jaxnav, all seeds at once, in checkpointed chunks.
+
+    config = PeerConfig(agent="ppo", env="training-v2", seeds=10)
+    train(config, "runs/peers/ppo")            # resumes from runs/peers/ppo/checkpoint if there is one
+
+The library's own `train(train_state=...)` is called chunk after chunk, every seed under `vmap`
+and the seeds sharded over the host's devices; the state is checkpointed after each chunk
+(orbax, as `jaxnav.rl.experiment` does), so a stopped run resumes to the same result. The env is
+wrapped in `jaxnav.env.wrappers.EpisodeStatistics` (and `ObservationWindow` for the window
+agents), which changes nothing the agent sees and yields the learning curve: the goal, collision
+and timeout rates of the training episodes (sampled actions) that ended in each `log_every`
+environment steps. At each step count of `budgets` the policy is exported as a peer policy
+folder (`jaxnav.rl.peers`), which jaxnav flies without rejax.
+
+Needs rejax (`pip install -e '.[peers]'`); nothing else in jaxnav imports this module.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import time
+
+import jax
+import numpy as np
+import rejax
+
+import jaxnav
+from jaxnav.env import scenarios
+from jaxnav.env.wrappers import EpisodeStatistics, ObservationWindow
+from jaxnav.rl import distributed, experiment, peers, training
+
+# Each agent: the rejax algorithm, the peer network its actor is, and the window (None: the
+# present observation alone). `ppo_window` is PPO on the stacked window: memory without recurrence.
+AGENTS = {
+    "ppo": ("PPO", "gaussian_mlp", None),
+    "ppo_window": ("PPO", "gaussian_mlp", "history"),
+    "sac": ("SAC", "squashed_gaussian_mlp", None),
+    "td3": ("TD3", "deterministic_mlp", None),
+}
+
+# The settings that differ from rejax 0.1.3's defaults, and why (every other setting is rejax's
+# default, recorded in config.json as `rejax_settings`).
+PPO_SETTINGS = {
+    "num_envs": 256,  # rejax: 64. More environments per update keep both cores busy (the env is cheap per step)
+    "num_steps": 128,  # rejax: 64. 256 x 128 = 32,768 steps per update
+    "num_epochs": 4,  # rejax: 8. Halves the update cost per environment step at 4x the batch
+    "num_minibatches": 8,  # rejax: 16. 4,096 transitions a minibatch
+    "learning_rate": 3e-4,  # rejax's default, stated
+    "normalize_observations": True,  # rejax: False. Beam ranges and the goal distance differ in scale
+    "agent_kwargs": {"hidden_layer_sizes": (64, 64), "activation": "swish"},  # rejax's defaults, stated
+}
+SAC_SETTINGS = {
+    "num_envs": 16,  # rejax: 1. 16 environments per step, one gradient step per environment step each
+    "buffer_size": 1_000_000,  # rejax: 131,072; the paper's agents keep 10^6 transitions too
+    "fill_buffer": 10_000,  # rejax: 2,048
+    "batch_size": 256,  # rejax's default, stated
+    "learning_rate": 3e-4,  # rejax's default, stated
+    "normalize_observations": True,  # rejax: False, as for PPO
+    "agent_kwargs": {"hidden_layer_sizes": (256, 256), "activation": "relu"},  # rejax: (64, 64) swish; the paper's MLP width
+}
+TD3_SETTINGS = dict(SAC_SETTINGS)
+SETTINGS = {"ppo": PPO_SETTINGS, "ppo_window": PPO_SETTINGS, "sac": SAC_SETTINGS, "td3": TD3_SETTINGS}
+
+
+@dataclasses.dataclass(frozen=True)
+class PeerConfig:
+    """One run: `seeds` seeds of `agent` trained on `env` for `total_steps` environment steps
+    each. `log_every` steps between learning-curve rows, `chunk_logs` rows per checkpointed
+    chunk; `budgets` (multiples of the chunk) are where policies are exported."""
+
+    agent: str = "ppo"
+    env: str = "training-v2"
+    seeds: int = 10
+    seed: int = 0
+    total_steps: int = 52_428_800  # 100 rows of 2^19 steps
+    log_every: int = 524_288  # 2^19 environment steps a row: 16 PPO updates of 256 x 128
+    chunk_logs: int = 5  # 2.6M steps a chunk
+    budgets: tuple[int, ...] = (5_242_880, 20_971_520, 52_428_800)  # the PPO ladder: 10, 40 and 100 rows
+    history: int = 20  # the window of `ppo_window` (the paper's H)
+
+    def __post_init__(self):
+        if self.agent not in AGENTS:
+            raise ValueError(f"agent must be one of {', '.join(AGENTS)}, got {self.agent!r}")
+        scenarios.full_name(self.env)  # raises on an unknown scenario
+        for name in ("seeds", "total_steps", "log_every", "chunk_logs", "history"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        chunk = self.chunk_steps
+        if self.total_steps % chunk:
+            raise ValueError(f"total_steps ({self.total_steps}) must be a multiple of log_every x chunk_logs ({chunk})")
+        bad = [b for b in self.budgets if b % chunk or not 0 < b <= self.total_steps]
+        if bad:
+            raise ValueError(f"budgets {bad} must be multiples of {chunk} in (0, total_steps]")
+        unit = self.settings().get("num_envs", 1) * self.settings().get("num_steps", 1)
+        if self.log_every % unit:
+            raise ValueError(f"log_every ({self.log_every}) must be a multiple of one update's steps ({unit})")
+
+    @property
+    def chunk_steps(self) -> int:
+        return self.log_every * self.chunk_logs
+
+    @property
+    def window(self) -> int:
+        """The observations the agent's network reads: `history` for a window agent, else 1."""
+        return self.history if AGENTS[self.agent][2] == "history" else 1
+
+    def settings(self) -> dict:
+        return json.loads(json.dumps(SETTINGS[self.agent]))  # a deep copy, tuples as lists
+
+
+def make_env(config: PeerConfig):
+    """The wrapped env and its params: `EpisodeStatistics` outermost, over the window if any."""
+    env, params = jaxnav.make(config.env)
+    if config.window > 1:
+        env = ObservationWindow(env, config.window)
+    return EpisodeStatistics(env), params
+
+
+def make_algo(config: PeerConfig, total_steps: int | None = None):
+    """The rejax algorithm of `config`, training `total_steps` (default: one chunk) per call of
+    its `train`, evaluating (reading the episode totals) every `log_every` steps."""
+    env, params = make_env(config)
+    settings = config.settings()
+    kwargs = settings.pop("agent_kwargs")
+    kwargs["hidden_layer_sizes"] = tuple(kwargs["hidden_layer_sizes"])
+    cls = getattr(rejax, AGENTS[config.agent][0])
+    algo = cls.create(env=env, env_params=params, total_timesteps=total_steps or config.chunk_steps,
+                      eval_freq=config.log_every, skip_initial_evaluation=True, agent_kwargs=kwargs, **settings)
+    return algo.replace(eval_callback=lambda algo, ts, rng: _totals(ts.env_state))
+
+
+def _totals(env_state):
+    """Episode totals summed over the vectorised envs (`EpisodeStatistics`'s state is outermost)."""
+    return jax.tree.map(lambda x: x.sum(0), dataclasses.asdict(env_state.totals))
+
+
+def rejax_settings(algo) -> dict:
+    """Every setting of a rejax algorithm that is a plain value (what config.json records)."""
+    out = {}
+    for f in dataclasses.fields(algo):
+        value = getattr(algo, f.name)
+        if isinstance(value, (bool, int, float, str)) or (hasattr(value, "shape") and np.ndim(value) == 0):
+            out[f.name] = value.item() if hasattr(value, "item") else value
+    return out
+
+
+class Runner:
+    """The compiled programs of one config: `init(key) -> state (S, ...)` and `chunk(state) ->
+    (state, totals (S, chunk_logs))`, the seeds sharded over the devices."""
+
+    def __init__(self, config: PeerConfig, devices=None):
+        self.config = config
+        self.algo = make_algo(config)
+        self.sharding = training.seed_sharding(config.seeds, devices)
+        algo = self.algo
+        self._init = jax.jit(jax.vmap(algo.init_state), out_shardings=self.sharding)
+        self._chunk = jax.jit(training.on_each_device(jax.vmap(lambda ts: algo.train(train_state=ts)), self.sharding))
+
+    def seed_keys(self) -> jax.Array:
+        return jax.random.split(jax.random.PRNGKey(self.config.seed), self.config.seeds)
+
+    def init(self):
+        return self._init(self.seed_keys())
+
+    def like(self):
+        return jax.eval_shape(self._init, self.seed_keys())
+
+    def chunk(self, ts):
+        return self._chunk(ts)
+
+
+def export(path: str, config: PeerConfig, ts, steps: int, meta: dict | None = None) -> None:
+    """The deterministic policies of every seed at `steps` into the peer policy folder `path`."""
+    settings = config.settings()["agent_kwargs"]
+    spec = peers.PeerSpec(algorithm=config.agent, network=AGENTS[config.agent][1],
+                          hidden=tuple(settings["hidden_layer_sizes"]), activation=settings["activation"],
+                          history=config.window, normalize=bool(config.settings().get("normalize_observations")))
+    host = distributed.to_host((ts.actor_ts.params, ts.obs_rms_state.mean, ts.obs_rms_state.var))
+    stacked = {"actor": host[0], "obs_mean": np.asarray(host[1]), "obs_var": np.asarray(host[2])}
+    peers.save_policies(path, spec, stacked, {"env": config.env, "world": scenarios.split_name(config.env)[1],
+                                              "env_steps": steps, "seeds": config.seeds,
+                                              "library": f"rejax {getattr(rejax, '__version__', '0.1.3')}",
+                                              **(meta or {})})
+
+
+CURVE_FIELDS = ("seed", "env_steps", "episodes", "goal_rate", "collision_rate", "timeout_rate", "return", "length")
+CHUNK_FIELDS = ("env_steps", "seconds", "steps_per_second", "wall_seconds")
+
+
+def curve_rows(totals: dict, first_row: int, config: PeerConfig, before: dict | None) -> tuple[list[dict], dict]:
+    """Learning-curve rows from one chunk's cumulative totals ((S, chunk_logs) each): each row's
+    rates over the episodes that ended in its `log_every` steps (NaN where none did). `before`:
+    the totals at the chunk's start ((S,) each; None at step 0) -> rows, the totals at its end."""
+    totals = {k: np.asarray(v, np.float64) for k, v in totals.items()}
+    start = {k: np.zeros(totals[k].shape[0]) if before is None else np.asarray(before[k], np.float64) for k in totals}
+    prev = {k: np.concatenate([start[k][:, None], v[:, :-1]], axis=1) for k, v in totals.items()}
+    d = {k: totals[k] - prev[k] for k in totals}
+    rows = []
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for s in range(config.seeds):
+            for j in range(totals["episodes"].shape[1]):
+                n = d["episodes"][s, j]
+                rate = lambda k: d[k][s, j] / n if n > 0 else float("nan")
+                rows.append({"seed": s, "env_steps": (first_row + j + 1) * config.log_every, "episodes": int(n),
+                             "goal_rate": rate("goals"), "collision_rate": rate("collisions"),
+                             "timeout_rate": rate("timeouts"), "return": rate("return_sum"),
+                             "length": rate("length_sum")})
+    return rows, {k: v[:, -1] for k, v in totals.items()}
+
+
+def _append(path: str, fields, rows: list[dict]) -> None:
+    new = not os.path.exists(path)
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(fields))
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+
+
+def _drop_after(path: str, steps: int) -> None:
+    """Forget CSV rows past the checkpoint (written before a stop could save the next one)."""
+    if not os.path.exists(path):
+        return
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if None not in r.values() and "" not in r.values()]
+    kept = [r for r in rows if int(r["env_steps"]) <= steps]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else [])
+        if rows:
+            writer.writeheader()
+            writer.writerows(kept)
+
+
+def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None, runner: Runner | None = None):
+    """Train (or resume) the run in folder `out` -> the final state. Writes config.json,
+    curve.csv, chunks.csv, checkpoint/ and policy_<steps>/ at each budget. `stop_after`: return
+    after that many chunks of this call (to test resuming)."""
+    os.makedirs(out, exist_ok=True)
+    runner = runner or Runner(config)
+    record = {"config": dataclasses.asdict(config), "rejax_settings": rejax_settings(runner.algo),
+              "changed_from_rejax_defaults": config.settings(), "devices": len(runner.sharding.mesh.devices.flat)}
+    config_path = os.path.join(out, "config.json")
+    if os.path.exists(config_path):
+        with open(config_path) as f:
+            if json.load(f)["config"] != json.loads(json.dumps(record["config"])):
+                raise ValueError(f"{out} holds a run of another config; use a new folder")
+    with open(config_path, "w") as f:
+        json.dump(record, f, indent=2)
+    if os.path.isdir(os.path.join(out, "checkpoint")) or os.path.isdir(os.path.join(out, "checkpoint.old")):
+        ts = experiment.load_checkpoint(out, runner.like())
+        log(f"resumed {out} at {int(np.asarray(ts.global_step)[0]):,} steps per seed")
+    else:
+        ts = runner.init()
+    steps = int(np.asarray(ts.global_step)[0])
+    for name in ("curve.csv", "chunks.csv"):
+        _drop_after(os.path.join(out, name), steps)
+    before = None if steps == 0 else {k: np.asarray(v) for k, v in jax.device_get(_totals_stacked(ts)).items()}
+    wall = _last_wall(os.path.join(out, "chunks.csv"))
+    done = 0
+    while steps < config.total_steps and (stop_after is None or done < stop_after):
+        t0 = time.time()
+        ts, totals = runner.chunk(ts)
+        totals = jax.device_get(totals)
+        seconds = time.time() - t0
+        rows, before = curve_rows(totals, steps // config.log_every, config, before)
+        steps += config.chunk_steps
+        wall += seconds
+        experiment.save_checkpoint(out, ts)
+        _append(os.path.join(out, "curve.csv"), CURVE_FIELDS, rows)
+        _append(os.path.join(out, "chunks.csv"), CHUNK_FIELDS,
+                [{"env_steps": steps, "seconds": round(seconds, 2),
+                  "steps_per_second": round(config.chunk_steps * config.seeds / seconds),
+                  "wall_seconds": round(wall, 2)}])
+        last = [r for r in rows if r["env_steps"] == steps]
+        log(f"{config.agent} {steps:>11,} steps per seed, {wall / 60:6.1f} min: goal "
+            f"{np.nanmean([r['goal_rate'] for r in last]):.3f} collision "
+            f"{np.nanmean([r['collision_rate'] for r in last]):.3f} (training episodes, mean of {config.seeds} seeds); "
+            f"{config.chunk_steps * config.seeds / seconds:,.0f} steps/s")
+        if steps in config.budgets:
+            export(os.path.join(out, f"policy_{steps}"), config, ts, steps, {"wall_seconds": round(wall, 1)})
+            log(f"exported {os.path.join(out, f'policy_{steps}')}")
+        done += 1
+    return ts
+
+
+def _totals_stacked(ts):
+    return jax.tree.map(lambda x: x.sum(1), dataclasses.asdict(ts.env_state.totals))
+
+
+def _last_wall(path: str) -> float:
+    if not os.path.exists(path):
+        return 0.0
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return float(rows[-1]["wall_seconds"]) if rows else 0.0

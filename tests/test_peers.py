@@ -1,0 +1,115 @@
+"""Peer agents (rejax) trained on jaxnav in checkpointed chunks, and their policy files flown by
+jaxnav alone: a resumed run equals the uninterrupted one, the learning curve counts every ended
+episode, and an exported policy acts as rejax's own deterministic actor does."""
+import csv
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.rl import peers
+
+rejax = pytest.importorskip("rejax")
+
+from jaxnav.rl import peer_training as pt  # noqa: E402  (needs rejax)
+
+UPDATE = 256 * 128  # one PPO update of the committed settings
+
+
+def tiny(agent="ppo", **kw):
+    return pt.PeerConfig(agent=agent, seeds=2, total_steps=4 * UPDATE, log_every=UPDATE, chunk_logs=2,
+                         budgets=(2 * UPDATE, 4 * UPDATE), **kw)
+
+
+@pytest.fixture(scope="module")
+def runner():
+    return pt.Runner(tiny())
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(runner, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("whole"))
+    return out, pt.train(tiny(), out, log=lambda *_: None, runner=runner)
+
+
+@pytest.mark.slow
+def test_a_resumed_run_equals_the_uninterrupted_one(runner, uninterrupted, tmp_path):
+    out, whole = uninterrupted
+    pt.train(tiny(), str(tmp_path), log=lambda *_: None, stop_after=1, runner=runner)
+    with open(tmp_path / "curve.csv", "a") as f:
+        f.write("0,999999999,1,0.5,0.5,0.0,1.0,1.0\n")  # a row written after the checkpoint, then a stop
+    resumed = pt.train(tiny(), str(tmp_path), log=lambda *_: None, runner=runner)
+    for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(resumed)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with open(os.path.join(out, "curve.csv")) as f, open(tmp_path / "curve.csv") as g:
+        assert f.read() == g.read()
+    assert sorted(p for p in os.listdir(tmp_path) if p.startswith("policy_")) == ["policy_131072", "policy_65536"]
+
+
+@pytest.mark.slow
+def test_the_curve_counts_every_ended_episode(uninterrupted):
+    out, whole = uninterrupted
+    with open(os.path.join(out, "curve.csv")) as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 4 and sorted({int(r["env_steps"]) for r in rows}) == [UPDATE * k for k in (1, 2, 3, 4)]
+    totals = jax.device_get(whole.env_state.totals)
+    for s in range(2):
+        mine = [r for r in rows if int(r["seed"]) == s]
+        assert sum(int(r["episodes"]) for r in mine) == int(np.asarray(totals.episodes)[s].sum())
+        goals = sum(float(r["goal_rate"]) * int(r["episodes"]) for r in mine)
+        assert goals == pytest.approx(float(np.asarray(totals.goals)[s].sum()))
+        for r in mine:
+            assert float(r["goal_rate"]) + float(r["collision_rate"]) + float(r["timeout_rate"]) == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_an_exported_policy_acts_as_rejaxs_deterministic_actor(runner, uninterrupted):
+    out, whole = uninterrupted
+    spec, stacked, meta = peers.load_policies(os.path.join(out, "policy_131072"))
+    assert meta["env_steps"] == 4 * UPDATE and spec.history == 1 and spec.normalize
+    obs = jax.random.uniform(jax.random.PRNGKey(3), (7, 23))
+    one = jax.tree.map(lambda x: x[1], stacked)
+    ours = jax.vmap(lambda o: peers.policy_fn(spec, one).act(o[None], jax.random.PRNGKey(0)))(obs)
+    ts = jax.tree.map(lambda x: x[1], whole)
+    algo = runner.algo
+    normed = algo.normalize_obs(ts.obs_rms_state, obs)
+    mean = algo.actor.apply(ts.actor_ts.params, normed, method="_action_dist").mean()
+    np.testing.assert_allclose(np.asarray(ours), np.clip(np.asarray(mean), -1, 1), rtol=1e-5, atol=1e-6)
+
+
+def test_peer_config_refuses_what_it_cannot_chunk():
+    with pytest.raises(ValueError, match="agent must be one of"):
+        pt.PeerConfig(agent="dqn")
+    with pytest.raises(ValueError, match="multiple of log_every x chunk_logs"):
+        pt.PeerConfig(total_steps=3 * UPDATE, log_every=UPDATE, chunk_logs=2, budgets=())
+    with pytest.raises(ValueError, match="budgets"):
+        pt.PeerConfig(total_steps=4 * UPDATE, log_every=UPDATE, chunk_logs=2, budgets=(3 * UPDATE,))
+    with pytest.raises(ValueError, match="one update's steps"):
+        pt.PeerConfig(total_steps=4 * 1000, log_every=1000, chunk_logs=2, budgets=())
+
+
+def test_peer_spec_refuses_an_unknown_network():
+    with pytest.raises(ValueError, match="network must be one of"):
+        peers.PeerSpec("ppo", "lstm", (64,), "swish", 1, True)
+    with pytest.raises(ValueError, match="history must be"):
+        peers.PeerSpec("ppo", "gaussian_mlp", (64,), "swish", 0, True)
+
+
+def test_a_window_policy_reads_the_whole_window_and_a_plain_one_the_last_row(tmp_path):
+    key = jax.random.PRNGKey(0)
+    actor = {"params": {"features": {"Dense_0": {"kernel": jax.random.normal(key, (3 * 4, 8)), "bias": jnp.zeros(8)}},
+                        "action_mean": {"kernel": jax.random.normal(key, (8, 2)), "bias": jnp.zeros(2)},
+                        "action_log_std": jnp.zeros(2)}}
+    spec = peers.PeerSpec("ppo_window", "gaussian_mlp", (8,), "swish", 3, True)
+    params = {"actor": actor, "obs_mean": jnp.full((3, 4), 0.5), "obs_var": jnp.full((3, 4), 4.0)}
+    window = jax.random.uniform(key, (3, 4))
+    x = ((window - 0.5) / jnp.sqrt(4.0 + 1e-8)).reshape(-1)
+    want = jnp.clip(jax.nn.swish(x @ actor["params"]["features"]["Dense_0"]["kernel"]) @ actor["params"]["action_mean"]["kernel"], -1, 1)
+    np.testing.assert_allclose(peers.policy_fn(spec, params).act(window, key), want, rtol=1e-6)
+    peers.save_policies(str(tmp_path), spec, jax.tree.map(lambda x: x[None], params))
+    spec2, stacked, _ = peers.load_policies(str(tmp_path))
+    assert spec2 == spec and stacked["obs_mean"].shape == (1, 3, 4)
+    with pytest.raises(FileNotFoundError, match="not a peer policy folder"):
+        peers.load_policies(str(tmp_path / "nothing"))
