@@ -13,11 +13,12 @@ is imported, before or after jaxnav: `import jaxnav` itself does not import gymn
 takes seconds (seaborn, pandas) and starts JAX's backend, which would pin `train.py` to one CPU
 device before it asks XLA for one device per core."""
 from jaxnav import _import_hook
-from jaxnav.env import (SCENARIOS, VERSIONS, EnvParams, EnvState, Level, NavEnv, full_name, make, scenario_names,
-                        scenario_params, stack_params, worlds)
+from jaxnav._version import __version__
+from jaxnav.env import (SCENARIOS, VERSIONS, EnvParams, EnvState, Level, NavEnv, full_name, make, registered_envs,
+                        scenario_names, scenario_params, stack_params, worlds)
 
-__all__ = ["EnvParams", "EnvState", "Level", "NavEnv", "SCENARIOS", "VERSIONS", "full_name", "make",
-           "scenario_names", "scenario_params", "stack_params", "worlds"]
+__all__ = ["EnvParams", "EnvState", "Level", "NavEnv", "SCENARIOS", "VERSIONS", "__version__", "full_name", "make",
+           "registered_envs", "scenario_names", "scenario_params", "stack_params", "worlds"]
 
 # The flat names of before the env/rl split, for code written against them.
 _FLAT = {**{m: "jaxnav.env." + m for m in ("autoreset", "geometry", "gymnax_env", "levels", "mapstats", "render",

@@ -88,7 +88,7 @@ def test_observations_in_unit_box_and_finite_over_random_episodes(rollout):
     names, _, (obs, r, d, info, *_rest) = rollout
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
     assert np.all((obs >= 0) & (obs <= 1))
-    assert np.all((info["obs"] >= 0) & (info["obs"] <= 1))
+    assert np.all((info["final_observation"] >= 0) & (info["final_observation"] <= 1))
     for i, name in enumerate(names):
         assert d[:, i].sum() > 32, f"{name}: random episodes should end"
         # Rewards are ±R on terminal steps and bounded shaping otherwise.
@@ -201,7 +201,7 @@ def test_truncation_at_300_steps_is_not_termination():
     obs, new, rew, done, info = jax.jit(ENV.step)(jax.random.PRNGKey(1), st, jnp.array(hover), params)
     assert bool(done) and bool(info["truncated"]) and not bool(info["terminated"])
     assert int(new.time) == 0 and float(info["discount"]) == 1.0
-    assert not np.allclose(np.asarray(obs), np.asarray(info["obs"]))
+    assert not np.allclose(np.asarray(obs), np.asarray(info["final_observation"]))
 
 
 def test_sensor_matches_user_ray_casting_on_obstacle_segments(maps):
@@ -348,7 +348,7 @@ def test_vmapped_step_equals_resetting_every_environment(maps):
     got = jax.jit(jax.vmap(ENV.step, in_axes=(0, 0, 0, None)))(keys, states, actions, params)
     assert 8 < int(want[3].sum()) < B
     _assert_same(got[:4], want, exact=False)
-    np.testing.assert_allclose(got[4]["obs"], jax.vmap(ENV.step_env, in_axes=(0, 0, 0, None))(
+    np.testing.assert_allclose(got[4]["final_observation"], jax.vmap(ENV.step_env, in_axes=(0, 0, 0, None))(
         jax.vmap(jax.random.split)(keys)[:, 0], states, actions, params)[0], atol=1e-5)
     # With one chunk as large as the batch the reset runs on the same rows' shapes: bit for bit.
     from jaxnav.env import autoreset
@@ -535,3 +535,14 @@ def test_512_bit_vectors_leave_every_step_unchanged(scenario):
     assert int(jnp.sum(plain[2])) > 0  # some environments were reset on the way
     for a, b in zip(plain, wide):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_the_registered_ids_need_no_gymnax_and_the_name_carries_the_world():
+    import subprocess
+    import sys
+
+    code = ("import sys, jaxnav; ids = jaxnav.registered_envs; assert 'gymnax' not in sys.modules; "
+            "assert len(ids) == 5 * len(jaxnav.VERSIONS) and 'dynamic-v2' in ids and 'training-v0' in ids; "
+            "assert all(jaxnav.make(i)[0].name == 'jaxnav-' + i.rsplit('-', 1)[1] for i in ids); "
+            "assert jaxnav.make('static1-v2')[0] == jaxnav.make('dynamic-v2')[0]")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)

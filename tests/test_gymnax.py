@@ -67,7 +67,7 @@ def test_gymnax_make_steps_as_the_native_env_on_the_same_keys_and_logs_through_g
     assert done.sum() >= 2 * B  # auto-resets happened
     # The same programs, compiled apart (gymnax jits its step): equal to float rounding, flags exactly.
     for got, want in [(g_obs, n_obs), (g_st.env_state, n_st), (obs, nobs), (st.env_state, nst), (rew, nrew),
-                      (info["final_observation"], ninfo["obs"]), (g_meth[3], n_observe)]:
+                      (info["final_observation"], ninfo["final_observation"]), (g_meth[3], n_observe)]:
         jax.tree.map(lambda g, w: np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-5), got, want)
     np.testing.assert_array_equal(st.env_state.num_vertices, nst.num_vertices)
     np.testing.assert_array_equal(st.env_state.time, nst.time)

@@ -112,3 +112,11 @@ def test_polygons_static_only_drops_the_dynamic_obstacles():
     assert len(mapstats.polygons(states, 0)) == 2
     (only,) = mapstats.polygons(states, 0, static_only=True)
     np.testing.assert_array_equal(only, [[1.0, 1.0], [2.0, 1.0], [1.0, 2.0]])
+
+
+def test_without_shapely_the_error_names_the_extra(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "shapely", None)  # import shapely now raises ImportError
+    with pytest.raises(ImportError, match=r"jaxnav\[mapstats\]"):
+        mapstats.reachable([], 10.0, 0.2, (1.0, 1.0), (9.0, 9.0), 0.3)

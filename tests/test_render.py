@@ -24,3 +24,12 @@ def test_animate_writes_a_gif_from_stacked_or_listed_states(tmp_path):
     with pytest.raises(ValueError, match="non-empty list"):
         render.animate(str(tmp_path / "c.gif"), ENV, listed[0], params)  # one unstacked state
 
+
+
+def test_importing_render_leaves_the_callers_backend_alone():
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; matplotlib.use('svg'); import jaxnav.env.render; "
+            "import matplotlib.pyplot as plt; assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

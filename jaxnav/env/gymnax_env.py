@@ -137,12 +137,11 @@ def register_all() -> list[str]:
     import gymnax
 
     ids = []
-    for version in scenarios.VERSIONS:
-        for name in scenarios.scenario_names(version):
-            env_id = gymnax_id(name)
-            if env_id not in gymnax.registered_envs:
-                gymnax.register(env_id, lambda _name=name, **kw: GymnaxNavEnv(_name, **kw))
-            ids.append(env_id)
+    for name in scenarios.registered_envs:
+        env_id = gymnax_id(name)
+        if env_id not in gymnax.registered_envs:
+            gymnax.register(env_id, lambda _name=name, **kw: GymnaxNavEnv(_name, **kw))
+        ids.append(env_id)
     return ids
 
 

@@ -4,8 +4,8 @@ NumPy float64 throughout, and the rasteriser is matplotlib's point-in-path test,
 check `jaxnav.env.worlds` rather than repeat it. Used by `scripts/world_stats.py` to fix and report
 the world settings (solidity, pockets, covered fraction, reachability).
 
-Everything here is NumPy and matplotlib except `reachable` and `shortest_path_length`, which import shapely (the `test`
-extra) when called, so `import jaxnav` never needs it.
+Everything here is NumPy and matplotlib except `reachable` and `shortest_path_length`, which import shapely (the `mapstats`
+extra: `pip install 'jaxnav[mapstats]'`) when called, so `import jaxnav` never needs it.
 
 A polygon here is `(n, 2)` float64, its ring without padding.
 """
@@ -143,16 +143,25 @@ def reachable(polys: list[np.ndarray], map_size: float, radius: float, start, go
     open is open; a map called closed is open at most through a gap less than 0.5 mm wider than
     the disk. (GEOS also fills concavities shallower than 1% of the buffer distance before
     buffering, which again only grows the obstacles.)"""
-    import shapely
-
+    shapely = _shapely()
     home = _home_component(polys, map_size, radius, start, quad_segs)
     return home is not None and bool(shapely.distance(home, shapely.points(float(goal[0]), float(goal[1]))) < goal_radius)
+
+
+def _shapely():
+    """shapely, or an error that names the extra that installs it."""
+    try:
+        import shapely
+    except ImportError:
+        raise ImportError("jaxnav.env.mapstats.reachable and shortest_path_length need shapely >= 2.0: "
+                          "pip install 'jaxnav[mapstats]'") from None
+    return shapely
 
 
 def _home_component(polys, map_size: float, radius: float, start, quad_segs: int):
     """The connected component of the disk centre's free set (see `reachable`) that holds
     `start`, a shapely Polygon, or None when `start` is not free."""
-    import shapely
+    shapely = _shapely()
 
     grown = radius + buffer_excess(radius, quad_segs)
     free = shapely.box(radius, radius, map_size - radius, map_size - radius)
@@ -179,8 +188,7 @@ def shortest_path_length(polys: list[np.ndarray], map_size: float, radius: float
     The chords make the grown obstacles at most radius·(1/cos(π/(2·quad_segs)) - 1) wider than
     the exact offset (2 mm at 0.2 m and 8 segments), which lengthens a path round a corner by
     less than that per corner."""
-    import shapely
-
+    shapely = _shapely()
     home = _home_component(polys, map_size, radius, start, quad_segs)
     g = np.asarray(goal, np.float64)
     if home is None or shapely.distance(home, shapely.points(*g)) >= goal_radius:

@@ -8,7 +8,7 @@ gymnax-based trainer can use it unchanged:
     obs, state, reward, done, info = env.step(key, state, action, params)
 
 `step` auto-resets: when `done`, the returned `obs`/`state` already belong to a fresh episode and
-`info["obs"]` holds the last observation of the old one. Everything is a pure function of pytrees;
+`info["final_observation"]` holds the last observation of the old one. Everything is a pure function of pytrees;
 `jax.vmap` over keys, states and even `EnvParams` (the five scenarios differ only in values) works.
 """
 from __future__ import annotations
@@ -162,7 +162,9 @@ class NavEnv:
     # ----------------------------------------------------------------- gymnax interface
     @property
     def name(self) -> str:
-        return "jaxnav-NavEnv"
+        """`jaxnav-<world>`, e.g. `jaxnav-v2`: the scenario is not part of it, as it is not of the env's
+        hash, since one env (one compiled program) serves all five scenarios through `EnvParams`."""
+        return f"jaxnav-{self.world}"
 
     @property
     def default_params(self) -> EnvParams:
@@ -253,7 +255,7 @@ class NavEnv:
         key_step, key_reset = jax.random.split(key)
         obs_st, state_st, reward, done, info = self.step_env(key_step, state, action, params)
         obs, state = autoreset.where_done(self.reset_env, done, key_reset, obs_st, state_st, params)
-        info["obs"] = obs_st
+        info["final_observation"] = obs_st  # gymnax 1.x's name for the pre-reset observation
         return obs, state, reward, done, info
 
     # ----------------------------------------------------------------- dynamics

@@ -5,17 +5,16 @@ from __future__ import annotations
 import os
 from typing import Callable, Sequence
 
-import matplotlib
+# The caller's matplotlib backend is left as it is (an inline notebook plot stays inline); the
+# command-line scripts choose Agg themselves, before they import this module.
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.patches import Circle, Polygon
 
-matplotlib.use("Agg")
-import jax  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
-from matplotlib.patches import Circle, Polygon  # noqa: E402
-
-from jaxnav.env import geometry  # noqa: E402
-from jaxnav.env.navenv import EnvParams, EnvState, NavEnv  # noqa: E402
+from jaxnav.env import geometry
+from jaxnav.env.navenv import EnvParams, EnvState, NavEnv
 
 # One colour per algorithm, so a reader can match lines and bars across every figure; none is
 # orange, the colour of moving obstacles in `draw_state`.

@@ -48,6 +48,11 @@ def scenario_names(version: str = worlds.LATEST) -> list[str]:
     return [full_name(s, version) for s in SCENARIOS]
 
 
+# Every name `make` takes with its version, world by world: what gymnax knows as `JaxNav-<name>`
+# once `jaxnav.env.gymnax_env` is imported, listed here without importing gymnax.
+registered_envs: tuple[str, ...] = tuple(name for version in VERSIONS for name in scenario_names(version))
+
+
 def world_of(name: str) -> str:
     """The world version a (possibly bare) scenario name means: "training" -> the latest."""
     return split_name(full_name(name))[1]
