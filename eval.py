@@ -17,13 +17,10 @@ import csv
 import json
 import os
 import sys
-import time
-
-import numpy as np
 
 import jaxnav
-from jaxnav.env import level_plans, levels, planning, reference, scenarios
-from jaxnav.rl import agents, distributed, evaluation, training
+from jaxnav.env import levels, reference, scenarios
+from jaxnav.rl import agents, distributed, evaluation, policies, statistics, training
 
 training.use_every_core()  # before any jax computation
 
@@ -42,7 +39,7 @@ def share_note() -> str:
 
 def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     """name -> policy folder, the name being the algorithm with the settings it was trained with
-    where they are not the defaults (`evaluation.policy_name`: `tao_td3`, `tao_td3 history=1`), or
+    where they are not the defaults (`policies.policy_name`: `tao_td3`, `tao_td3 history=1`), or
     for each configuration of a sweep `ALGO LABEL` (e.g. `td3 actor_lr=0.0001`). `root` may be a
     policy folder, a run folder (root/policy), a sweep's policy folder (with sweep.json) or a
     folder of those, one per algorithm (root/ALGO or root/ALGO/policy)."""
@@ -50,7 +47,7 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
         for cand in (path, os.path.join(path, "policy")):
             if os.path.exists(os.path.join(cand, "policy.json")):
                 with open(os.path.join(cand, "policy.json")) as f:
-                    return {evaluation.policy_name(json.load(f)): cand}
+                    return {policies.policy_name(json.load(f)): cand}
             if os.path.exists(os.path.join(cand, "sweep.json")):
                 with open(os.path.join(cand, "sweep.json")) as f:
                     sweep = json.load(f)
@@ -66,12 +63,10 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     return found
 
 
-algorithm_of = evaluation.algorithm_of  # the algorithm of a `find_policies` name
 
-
-def check_request(env_names: list[str], algos: list[str], policies: str | list[str]) -> dict[str, str]:
+def check_request(env_names: list[str], algos: list[str], roots: str | list[str]) -> dict[str, str]:
     """Raise on an unknown scenario (`all`, `all-vN` allowed) or algorithm, a missing policy
-    folder, or two folders of the same name -> the policy folders found in `policies` (one
+    folder, or two folders of the same name -> the policy folders found in `roots` (one
     folder or several) for `algos` (name -> folder; may be empty)."""
     for name in env_names:
         if scenarios.split_name(name)[0] != "all":
@@ -80,11 +75,11 @@ def check_request(env_names: list[str], algos: list[str], policies: str | list[s
     if unknown:
         raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
     found = {}
-    for root in [policies] if isinstance(policies, str) else policies:
+    for root in [roots] if isinstance(roots, str) else roots:
         if not os.path.isdir(root):
             raise FileNotFoundError(f"no policy folder {root!r}")
         for name, folder in find_policies(root, algos).items():
-            if algorithm_of(name) not in algos:
+            if policies.algorithm_of(name) not in algos:
                 continue
             if name in found and os.path.realpath(found[name]) != os.path.realpath(folder):
                 raise ValueError(f"two policy folders are both {name!r}: {found[name]} and {folder}")
@@ -162,12 +157,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"no trained policies for {', '.join(args.algos)} in {' '.join(args.policies)!r}. Train them with "
                 "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
                 "or copy each run's policy/ folder to results/policies/<world>/<algo>/")
-        missing = [a for a in args.algos if a not in {algorithm_of(n) for n in found}]
+        missing = [a for a in args.algos if a not in {policies.algorithm_of(n) for n in found}]
         if missing:
             print(f"note: no policies for {', '.join(missing)} in {' '.join(args.policies)!r} (train them with "
                   f"`python train.py --algo {missing[0]} --seeds 10`); evaluating {', '.join(found)}", file=sys.stderr)
-        loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
-        targets = {a: evaluation.scenarios_for(args.env, meta) for a, (_, _, meta) in loaded.items()}
+        loaded = {a: policies.load_policies(d) for a, d in found.items()}
+        targets = {a: policies.scenarios_for(args.env, meta) for a, (_, _, meta) in loaded.items()}
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return distributed.exit_code(2)
@@ -179,63 +174,42 @@ def main(argv: list[str] | None = None) -> int:
         report["levels"] = {name: path for name, (path, _) in level_sets.items()}
     rows = []
     for algo, (_, _, meta) in loaded.items():
-        print(f"{algo}: trained on world {evaluation.policy_world(meta)}; evaluated on {', '.join(targets[algo])}")
+        print(f"{algo}: trained on world {policies.policy_world(meta)}; evaluated on {', '.join(targets[algo])}")
     width = max(8, len(REFERENCE_LABEL) if args.reference else 0, *(len(a) for a in loaded))
     swept = any(" " in a for a in loaded)
-    columns = evaluation.METRICS + TABLE_PLANNING
+    columns = statistics.METRICS + TABLE_PLANNING
     print(f"{'env':>12} {'algo':>{width}} {'seeds':>5} " + " ".join(f"{m:>19}" for m in columns) + f" {'solvable':>19}")
+    metrics = statistics.METRICS + statistics.PLANNING_METRICS
     for name in dict.fromkeys(n for names in targets.values() for n in names):
-        env, env_params = jaxnav.make(name)
         lv = level_sets[name][1] if name in level_sets else None
-        keys = evaluation.episode_keys(args.seed, args.episodes if lv is None else levels.num_levels(lv))
-        if lv is None:  # the levels evaluate() would draw from the keys: the same program, the same bits
-            lv = evaluation.episode_levels(env, env_params, keys)
-        t0 = time.time()
-        plans = level_plans.plan_levels(env_params, lv)
-        share = evaluation.solvable_share(plans)
-        finite = plans["shortest"][plans["solvable"]]
-        report["planning"][name] = {
-            "solvable_share": share, "seconds": time.time() - t0,
-            "shortest_path_median": float(np.median(finite)) if finite.size else None,
-            "method": "jaxnav.env.planning.reachable and shortest_path_length on the static obstacles "
-                      f"({planning.NODES}-node lattice; conservative)"}
+        scenario = evaluation.evaluate_scenario(name, {a: v for a, v in loaded.items() if name in targets[a]},
+                                                seed=args.seed, episodes=args.episodes if lv is None else None,
+                                                levels=lv, reference=args.reference)
+        report["planning"][name] = scenario["planning"]
+        report["results"][name] = scenario["results"]
+        share = scenario["planning"]["solvable_share"]
         solvable_cell = f"{share['mean']:.3f} [{share['low']:.3f},{share['high']:.3f}]"
-        print(f"{name:>12} planned {share['n']} levels in {report['planning'][name]['seconds']:.0f} s: "
+        print(f"{name:>12} planned {share['n']} levels in {scenario['planning']['seconds']:.0f} s: "
               f"{share['solvable']} solvable", flush=True)
-        for algo, (hp, params, meta) in loaded.items():
-            if name not in targets[algo]:
-                continue
-            t0 = time.time()
-            per_episode = evaluation.evaluate(env, env_params, hp, params, keys, levels=lv)
-            per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt), plans)
-            metrics = evaluation.METRICS + evaluation.PLANNING_METRICS
-            summary = {m: evaluation.across_seeds(per_seed[m]) for m in metrics}
-            report["results"].setdefault(name, {})[algo] = {
-                "per_seed": {m: per_seed[m].tolist() for m in metrics},
-                "summary": summary, "seconds": time.time() - t0}
+        for algo, result in scenario["results"].items():
+            per_seed, summary = result["per_seed"], result["summary"]
             for s in range(len(per_seed["goal_rate"])):
                 config = {"config": algo.partition(" ")[2]} if swept else {}
-                rows.append({"env": name, "algo": algorithm_of(algo), **config, "seed": s,
+                rows.append({"env": name, "algo": policies.algorithm_of(algo), **config, "seed": s,
                              **{m: float(per_seed[m][s]) for m in metrics}, "solvable_share": share["mean"]})
             cells = " ".join(f"{summary[m]['mean']:>10.3f} ±{summary[m]['ci95']:>7.3f}" for m in columns)
             print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells} {solvable_cell:>19}", flush=True)
         if args.reference:
-            t0 = time.time()
-            ref = evaluation.evaluate_reference(env, env_params, keys, levels=lv)
-            summary = evaluation.episode_summary(ref, float(env_params.dt), plans)
-            blind = int(env_params.num_dynamic) > 0
-            report["reference"][name] = {
-                "name": reference.NAME, "summary": summary, "seconds": time.time() - t0,
-                "blind_to_dynamic_obstacles": blind, "margin": reference.MARGIN,
-                "fallback_plans": int(np.sum(ref["margin"] < reference.MARGIN)),
-                "intervals": "Wilson 95% for rates, normal 95% of the mean over episodes otherwise; no seeds"}
+            report["reference"][name] = scenario["reference"]
+            summary = scenario["reference"]["summary"]
             config = {"config": ""} if swept else {}
             rows.append({"env": name, "algo": REFERENCE_ALGO, **config, "seed": "",
-                         **{m: summary[m]["mean"] for m in evaluation.METRICS + evaluation.PLANNING_METRICS},
-                         "solvable_share": share["mean"]})
+                         **{m: summary[m]["mean"] for m in metrics}, "solvable_share": share["mean"]})
             cells = " ".join(f"{summary[m]['mean']:.3f} [{summary[m]['low']:.3f},{summary[m]['high']:.3f}]"
-                             if m in evaluation.RATES else f"{summary[m]['mean']:>10.3f} ±{summary[m]['high'] - summary[m]['mean']:>7.3f}"
+                             if m in statistics.RATES
+                             else f"{summary[m]['mean']:>10.3f} ±{summary[m]['high'] - summary[m]['mean']:>7.3f}"
                              for m in columns)
+            blind = scenario["reference"]["blind_to_dynamic_obstacles"]
             print(f"{name:>12} {REFERENCE_LABEL:>{width}} {'-':>5} {cells} {solvable_cell:>19}"
                   + ("  (blind to the moving obstacles)" if blind else ""), flush=True)
     print("± is the 95% interval across seeds; [low,high] Wilson 95% intervals (the reference has no seeds; "

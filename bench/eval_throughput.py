@@ -9,7 +9,7 @@ and the projected time of the paper's whole protocol (3 algorithms x 10 seeds x 
 Episode lengths decide the cost, so trained policies are timed where `results/policies/v2/ALGO`
 (eval.py's default folder) exists; otherwise freshly initialised ones, which crash early and are flagged "untrained".
 `--compare` also times one seed in the previous scheme, batches of `--slots` episodes that each
-wait for their longest episode (`evaluation.rollouts`), in the same process.
+wait for their longest episode (`rollouts.rollouts`), in the same process.
 """
 from __future__ import annotations
 
@@ -23,21 +23,21 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav.rl import agents, evaluation, training  # noqa: E402
+from jaxnav.rl import agents, policies, rollouts, training  # noqa: E402
 from timing import median_time  # noqa: E402
 from eval import DEFAULT_POLICIES  # noqa: E402
 
 training.use_every_core()  # as eval.py
 
 
-def load(algo: str, policies: str):
-    path = os.path.join(policies, algo)
+def load(algo: str, root: str):
+    path = os.path.join(root, algo)
     if os.path.exists(os.path.join(path, "policy.json")):
-        hp, stacked, meta = evaluation.load_policies(path)
+        hp, stacked, meta = policies.load_policies(path)
         return hp, stacked, "trained", meta
     hp = agents.HParams(algorithm=algo)
     keys = jax.random.split(jax.random.PRNGKey(0), 10)
-    untrained = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(keys)
+    untrained = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(keys)
     return hp, untrained, "untrained", {"world": jaxnav.env.worlds.LATEST}
 
 
@@ -52,7 +52,7 @@ def main() -> None:
     ap.add_argument("--compare", action="store_true", help="also time fixed batches (rollouts)")
     args = ap.parse_args()
 
-    keys = evaluation.episode_keys(0, args.episodes)
+    keys = rollouts.episode_keys(0, args.episodes)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"{args.episodes} episodes of {args.env}, {args.slots} slots; medians of {args.repeats}")
     print(f"{'algo':>8} {'policy':>9} {'mean len':>9} {'1 seed s':>9} {'batched s':>10} {'seeds':>6} "
@@ -60,17 +60,17 @@ def main() -> None:
     total = 0.0
     for algo in args.algos:
         hp, every, kind, meta = load(algo, args.policies)
-        env, params = jaxnav.make(evaluation.scenarios_for([args.env], meta)[0])  # bare: the policy's world
+        env, params = jaxnav.make(policies.scenarios_for([args.env], meta)[0])  # bare: the policy's world
         stacked = jax.tree.map(lambda x: x[:1], every)
-        run = lambda s: evaluation.evaluate(env, params, hp, s, keys, slots=args.slots)
+        run = lambda s: rollouts.evaluate(env, params, hp, s, keys, slots=args.slots)
         mean_len = float(np.mean(run(stacked)["length"]))
         t_stream = median_time(run, stacked, repeats=args.repeats)
         n_seeds = jax.tree.leaves(every)[0].shape[0]
         t_all = median_time(run, every, repeats=args.repeats)
         t_batch = float("nan")
         if args.compare:
-            pol = evaluation.policy_fn(hp, jax.tree.map(lambda x: x[0], stacked))
-            batched = jax.jit(lambda k: evaluation.episode_metrics(evaluation.rollouts(env, params, pol, k, hp.history)))
+            pol = policies.policy_fn(hp, jax.tree.map(lambda x: x[0], stacked))
+            batched = jax.jit(lambda k: rollouts.episode_metrics(rollouts.rollouts(env, params, pol, k, hp.history)))
             chunks = [keys[i:i + args.slots] for i in range(0, len(keys), args.slots)]
             t_batch = median_time(lambda: [jax.block_until_ready(batched(c)) for c in chunks], repeats=args.repeats)
         protocol = t_all * 10 / n_seeds * 5 * 3000 / args.episodes / 60  # 10 seeds x 5 scenarios

@@ -22,7 +22,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxnav.rl import agents, evaluation, networks, tao  # noqa: E402
+from jaxnav.rl import agents, networks, policies, tao  # noqa: E402
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200, stepwise: bool = True) -> float:
@@ -62,7 +62,7 @@ def main() -> None:
     for algo in agents.ALGORITHMS:
         for precision in networks.PRECISIONS:
             hp = agents.HParams(algorithm=algo, precision=precision)
-            params = evaluation.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
+            params = policies.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
             rounds = {acting: [] for acting in ("step", "window")}
             for _ in range(args.rounds):
                 for acting in rounds:  # alternating, so that a slow stretch of a shared machine hits both

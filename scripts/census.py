@@ -32,14 +32,14 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav.rl import agents, census, evaluation, training  # noqa: E402
+from jaxnav.rl import agents, census, policies, rollouts, training  # noqa: E402
 
 COLUMNS = ("goal",) + census.COLLISION_CLASSES + census.TIMEOUT_CLASSES
 
 
 @functools.partial(jax.jit, static_argnames=("env", "hp", "max_steps"))
 def _record(policy_params, env_params, keys, env, hp, max_steps):
-    return census.record_episodes(env, env_params, evaluation.policy_fn(hp, policy_params), keys, hp.history,
+    return census.record_episodes(env, env_params, policies.policy_fn(hp, policy_params), keys, hp.history,
                                   max_steps=max_steps)
 
 
@@ -95,22 +95,22 @@ def main(argv: list[str] | None = None) -> int:
             raise FileNotFoundError(f"no policies for {', '.join(args.algos)} in {', '.join(args.policies)}")
         loaded = {}
         for algo, folder in found.items():
-            hp, stacked, meta = evaluation.load_policies(folder)
+            hp, stacked, meta = policies.load_policies(folder)
             seeds = jax.tree.leaves(stacked)[0].shape[0]
             if not 0 <= args.policy_seed < seeds:
                 raise ValueError(f"--policy-seed must lie in [0, {seeds}) for {folder}, got {args.policy_seed}")
             one = jax.tree.map(lambda x: x[args.policy_seed], stacked)
-            loaded[algo] = (hp, one, meta, evaluation.scenarios_for(args.env, meta))
+            loaded[algo] = (hp, one, meta, policies.scenarios_for(args.env, meta))
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    keys = np.asarray(evaluation.episode_keys(args.seed, args.episodes))
+    keys = np.asarray(rollouts.episode_keys(args.seed, args.episodes))
     settings = {k: getattr(args, k) for k in ("episodes", "seed", "policy_seed", "history", "radius", "gap", "count", "loop_rule")}
     report = {**settings, "policies": found, "results": {}}
     rows = []
     for algo, (hp, one, meta, targets) in loaded.items():
-        print(f"{algo}: seed {args.policy_seed} of {found[algo]}, trained on world {evaluation.policy_world(meta)}; "
+        print(f"{algo}: seed {args.policy_seed} of {found[algo]}, trained on world {policies.policy_world(meta)}; "
               f"census on {', '.join(targets)}", file=sys.stderr)
     for name in dict.fromkeys(n for *_, targets in loaded.values() for n in targets):
         env, env_params = jaxnav.make(name)

@@ -38,7 +38,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from jaxnav.rl.evaluation import across_seeds  # noqa: E402
+from jaxnav.rl.statistics import across_seeds  # noqa: E402
 from jaxnav.env.scenarios import full_name  # noqa: E402
 from report_tables import END_METRICS, last_evaluations, run_rows  # noqa: E402
 

@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav.rl import evaluation, training  # noqa: E402
+from jaxnav.rl import policies, rollouts, statistics, training  # noqa: E402
 from eval import DEFAULT_POLICIES  # noqa: E402
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
@@ -38,11 +38,11 @@ def print_scenario(name: str, result: dict) -> None:
     """The table rows of one scenario of the JSON: each K, then the paired change of the fewest kept."""
     kept = sorted((k for k in result if k.isdigit()), key=int, reverse=True)
     for k in kept:
-        cells = [f"{s['mean']:.3f} ± {s['ci95']:.3f}" for s in (evaluation.across_seeds(result[k][m]) for m in METRICS)]
+        cells = [f"{s['mean']:.3f} ± {s['ci95']:.3f}" for s in (statistics.across_seeds(result[k][m]) for m in METRICS)]
         print(f"| {name} | {k} | " + " | ".join(cells) + " |", flush=True)
     if len(kept) > 1:
         full, least = kept[0], kept[-1]
-        change = [evaluation.across_seeds(np.subtract(result[least][m], result[full][m])) for m in METRICS]
+        change = [statistics.across_seeds(np.subtract(result[least][m], result[full][m])) for m in METRICS]
         print(f"| {name} | {least} − {full}, paired | " + " | ".join(f"{c['mean']:+.3f} ± {c['ci95']:.3f}" for c in change) + " |")
         if "paired" in result:
             won = result["paired"]
@@ -73,22 +73,22 @@ def main() -> None:
         for name, result in out["results"].items():
             print_scenario(name, result)
         return
-    hp, params, meta = evaluation.load_policies(args.policies)
+    hp, params, meta = policies.load_policies(args.policies)
     if hp.replay_history < 2:
         sys.exit(f"error: {args.policies} holds {hp.algorithm} policies with a window of {hp.replay_history}; "
                  "the ablation needs one that reads a window (tao_td3 or td3_stacked, --history >= 2)")
     bad = [k for k in args.keep if not 1 <= k <= hp.history]
     if bad or args.episodes < 1:
         sys.exit(f"error: --keep must lie in [1, {hp.history}] (got {bad}) and --episodes >= 1")
-    keys = evaluation.episode_keys(args.seed, args.episodes)
+    keys = rollouts.episode_keys(args.seed, args.episodes)
     out = {"policies": args.policies, "episodes": args.episodes, "seed": args.seed, "results": {}}
     print_header(args.policies, args.episodes, f": {hp.algorithm} trained with H = {hp.history}")
     for name in args.env:
-        env, env_params = jaxnav.make(evaluation.scenarios_for([name], meta)[0])  # bare: the policy's world
+        env, env_params = jaxnav.make(policies.scenarios_for([name], meta)[0])  # bare: the policy's world
         goal = {}
         for h in args.keep:
-            per_episode = evaluation.evaluate(env, env_params, hp, params, keys, keep=h)
-            per_seed = evaluation.seed_metrics(per_episode, float(env_params.dt))
+            per_episode = rollouts.evaluate(env, env_params, hp, params, keys, keep=h)
+            per_seed = statistics.seed_metrics(per_episode, float(env_params.dt))
             goal[h] = per_episode["goal"]
             out["results"].setdefault(name, {})[str(h)] = {m: per_seed[m].tolist() for m in METRICS}
         full, least = max(args.keep), min(args.keep)

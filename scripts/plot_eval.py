@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
-from jaxnav.rl.evaluation import algorithm_of  # noqa: E402
+from jaxnav.rl.policies import algorithm_of  # noqa: E402
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("timeout_rate", "timeout rate"),
           ("velocity", "velocity on successes (m/s)"), ("time_to_goal", "time to goal (s)"), ("path_length", "path length (m)")]

@@ -20,13 +20,13 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
-from jaxnav.rl.evaluation import algorithm_of, policy_name  # noqa: E402
+from jaxnav.rl.policies import algorithm_of, policy_name  # noqa: E402
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 
 
 def load(run_dir: str):
-    """-> label (`evaluation.policy_name`: the algorithm, with its settings where they are not the
+    """-> label (`policies.policy_name`: the algorithm, with its settings where they are not the
     defaults), episodes (K,), {metric: (K, seeds)}."""
     with open(os.path.join(run_dir, "config.json")) as f:
         label = policy_name(json.load(f))

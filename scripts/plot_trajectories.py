@@ -28,13 +28,13 @@ import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav.env import scenarios  # noqa: E402
-from jaxnav.rl import agents, evaluation, tao  # noqa: E402
+from jaxnav.rl import agents, policies, rollouts, tao  # noqa: E402
 from jaxnav.env.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
 from eval import DEFAULT_POLICIES, check_request  # noqa: E402
 
 
 def record(env, params, hp, one, key):
-    """Step one episode on the host (for pictures), with the same key use as evaluation.rollouts.
+    """Step one episode on the host (for pictures), with the same key use as rollouts.rollouts.
     -> list of states (the first one is the reset state), outcome string."""
     step = jax.jit(lambda k, s, a: env.step_env(k, s, a, params))
     act = jax.jit(lambda w: agents.act(one, w, jax.random.PRNGKey(0), False, hp))
@@ -70,15 +70,15 @@ def main() -> None:
         sys.exit(f"error: {err}")
     if not found:
         sys.exit(f"error: no policies for {args.algos} in {', '.join(args.policies)}")
-    loaded = {a: evaluation.load_policies(d) for a, d in found.items()}
-    worlds_ = {evaluation.policy_world(meta) for _, _, meta in loaded.values()}
+    loaded = {a: policies.load_policies(d) for a, d in found.items()}
+    worlds_ = {policies.policy_world(meta) for _, _, meta in loaded.values()}
     if len(worlds_) > 1 and scenarios.split_name(args.env)[1] is None:
         sys.exit(f"error: the policies come from worlds {sorted(worlds_)}; name the scenario's version (--env {args.env}-v1)")
-    args.env = evaluation.scenarios_for([args.env], next(iter(loaded.values()))[2])[0]
+    args.env = policies.scenarios_for([args.env], next(iter(loaded.values()))[2])[0]
     env, params = jaxnav.make(args.env)
-    keys = evaluation.episode_keys(args.seed, args.search)
+    keys = rollouts.episode_keys(args.seed, args.search)
     ones = {a: (hp, jax.tree.map(lambda x: x[args.policy_seed], ps)) for a, (hp, ps, _) in loaded.items()}
-    outcomes = {a: evaluation.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys)
+    outcomes = {a: rollouts.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys)
                 for a, (hp, one) in ones.items()}
     score = np.zeros(args.search)
     if "tao_td3" in outcomes:
@@ -102,8 +102,8 @@ def main() -> None:
                 traj = np.array([np.asarray(s.pos) for s in states])
                 if a == next(iter(ones)):
                     draw_state(ax, env, states[0], params, beams=False)
-                ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(evaluation.algorithm_of(a)), lw=1.8, label=a,
-                        linestyle="-" if a == evaluation.algorithm_of(a) else "--")  # a variant: its algorithm's colour, dashed
+                ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(policies.algorithm_of(a)), lw=1.8, label=a,
+                        linestyle="-" if a == policies.algorithm_of(a) else "--")  # a variant: its algorithm's colour, dashed
                 labels.append(f"{a}: {outcome}")
             lines = [", ".join(labels[j:j + 2]) for j in range(0, len(labels), 2)]  # two outcomes a line: a panel's width
             ax.set_title("\n".join([f"{args.env}, episode {i}", *lines]), fontsize=9)
@@ -117,7 +117,7 @@ def main() -> None:
         a = next(iter(ones))
         hp, one = ones[a]
         states, outcome = record(env, params, hp, one, keys[chosen[0]])
-        frames = animate(args.gif, env, states, params, trajectory_color=COLORS.get(evaluation.algorithm_of(a)),  # ~120 frames: about 2 MB
+        frames = animate(args.gif, env, states, params, trajectory_color=COLORS.get(policies.algorithm_of(a)),  # ~120 frames: about 2 MB
                          title=lambda t: f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
         print(f"wrote {args.gif} ({frames} frames of {len(states)} steps)")
 

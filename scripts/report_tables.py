@@ -41,7 +41,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jaxnav.rl.agents import ALGORITHMS  # noqa: E402
-from jaxnav.rl.evaluation import METRICS, PLANNING_METRICS, RATES, across_seeds, algorithm_of  # noqa: E402
+from jaxnav.rl.policies import algorithm_of  # noqa: E402
+from jaxnav.rl.statistics import METRICS, PLANNING_METRICS, RATES, across_seeds  # noqa: E402
 from jaxnav.env.scenarios import full_name, split_name  # noqa: E402
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}

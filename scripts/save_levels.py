@@ -3,8 +3,8 @@
     python scripts/save_levels.py --env static3-v1 --episodes 3000 --seed 0 --out results/levels/static3-v1.npz
 
 Level i is the map, start, goal, heading and reset-observation noise of evaluation episode i of
-`--seed` (`evaluation.episode_levels(env, params, evaluation.episode_keys(seed, n))`, the reset
-half of each episode key, as `evaluation.rollouts` splits it). `python eval.py --levels FILE
+`--seed` (`rollouts.episode_levels(env, params, rollouts.episode_keys(seed, n))`, the reset
+half of each episode key, as `rollouts.rollouts` splits it). `python eval.py --levels FILE
 --seed SEED` evaluates on exactly those maps, with the per-step noise of its own --seed, and
 gives the numbers of `python eval.py --env SCENARIO --episodes N --seed SEED` when the seeds agree.
 """
@@ -18,7 +18,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jaxnav  # noqa: E402
 from jaxnav.env import levels, scenarios  # noqa: E402
-from jaxnav.rl import evaluation  # noqa: E402
+from jaxnav.rl import rollouts  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,8 +36,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     env, params = jaxnav.make(name)
-    keys = evaluation.episode_keys(args.seed, args.episodes)
-    lv = evaluation.episode_levels(env, params, keys)  # the program evaluate runs on these keys
+    keys = rollouts.episode_keys(args.seed, args.episodes)
+    lv = rollouts.episode_levels(env, params, keys)  # the program evaluate runs on these keys
     command = f"python scripts/save_levels.py --env {name} --episodes {args.episodes} --seed {args.seed} --out {args.out}"
     levels.save(args.out, lv, levels.meta_for(env, name, seed=args.seed, episodes=args.episodes, command=command))
     print(f"wrote {args.out}: {args.episodes} levels of {name} (seed {args.seed}), {os.path.getsize(args.out) / 1e6:.2f} MB")

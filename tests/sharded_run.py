@@ -27,14 +27,14 @@ assert len(leaf.sharding.device_set) == 2, leaf.sharding
 
 # Evaluation shards the seeds the same way and gives the one-device metrics.
 import jaxnav  # noqa: E402
-from jaxnav.rl import evaluation  # noqa: E402
+from jaxnav.rl import policies, rollouts  # noqa: E402
 
 hp = config.hparams()
-stacked = jax.vmap(lambda p: evaluation.policy_params(p, hp))(sharded.agent.params)
+stacked = jax.vmap(lambda p: policies.policy_params(p, hp))(sharded.agent.params)
 env, params = jaxnav.make("dynamic-v1")
-keys = evaluation.episode_keys(3, 6)
-two = evaluation.evaluate(env, params, hp, stacked, keys, slots=4)
-one = evaluation.evaluate(env, params, hp, stacked, keys, slots=4, devices=jax.local_devices()[:1])
+keys = rollouts.episode_keys(3, 6)
+two = rollouts.evaluate(env, params, hp, stacked, keys, slots=4)
+one = rollouts.evaluate(env, params, hp, stacked, keys, slots=4, devices=jax.local_devices()[:1])
 for name in two:
     np.testing.assert_allclose(two[name], one[name], rtol=1e-5, atol=1e-5, err_msg=name)
 print("SHARDED-EQUAL")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav.rl import agents, census, evaluation
+from jaxnav.rl import agents, census, policies, rollouts
 from jaxnav.rl.census import Record
 from test_env import ENV, empty_state
 
@@ -111,9 +111,9 @@ def test_visible_slots_match_a_float64_reference_on_generated_maps():
 def test_record_episodes_replays_rollouts_episode_for_episode():
     env, params = jaxnav.make("static3-v0", max_steps_in_episode=60)
     hp = agents.HParams(algorithm="tao_td3", max_episode_steps=60)
-    pol = evaluation.policy_fn(hp, agents.init(jax.random.PRNGKey(3), hp).params)
-    keys = evaluation.episode_keys(2, 16)
-    eps = jax.device_get(jax.jit(lambda k: evaluation.rollouts(env, params, pol, k, hp.history))(keys))
+    pol = policies.policy_fn(hp, agents.init(jax.random.PRNGKey(3), hp).params)
+    keys = rollouts.episode_keys(2, 16)
+    eps = jax.device_get(jax.jit(lambda k: rollouts.rollouts(env, params, pol, k, hp.history))(keys))
     rec = jax.device_get(jax.jit(lambda k: census.record_episodes(env, params, pol, k, hp.history))(keys))
     np.testing.assert_array_equal(rec.length, eps.length)
     np.testing.assert_array_equal(rec.goal, eps.goal)
@@ -307,8 +307,8 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     cli = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cli)
     hp = agents.HParams(algorithm="td3")
-    stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
-    evaluation.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
+    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    policies.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
     out = tmp_path / "census.json"
     pol = str(tmp_path / "pol")
     assert cli.main(["--policies", pol, "--env", "static1", "--episodes", "5", "--batch", "2", "--policy-seed", "1",
@@ -319,7 +319,7 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     assert "| static1-v0 | td3 |" in capsys.readouterr().out
     # The same episodes as evaluate on that seed.
     env, params = jaxnav.make("static1-v0")
-    per = evaluation.evaluate(env, params, hp, jax.tree.map(lambda x: x[1:], stacked), evaluation.episode_keys(0, 5))
+    per = rollouts.evaluate(env, params, hp, jax.tree.map(lambda x: x[1:], stacked), rollouts.episode_keys(0, 5))
     assert res["length"] == per["length"][0].tolist()
     assert [lab == "goal" for lab in res["labels"]] == per["goal"][0].tolist()
     assert cli.main(["--policies", str(tmp_path / "missing")]) == 2

@@ -9,7 +9,7 @@ import pytest
 
 import jaxnav
 from jaxnav.env import levels
-from jaxnav.rl import agents, evaluation
+from jaxnav.rl import agents, policies, rollouts
 from jaxnav.env.navenv import NavEnv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -25,7 +25,7 @@ def _script(name):
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     env, params = jaxnav.make("dynamic-v1")
-    lv = evaluation.episode_levels(env, params, evaluation.episode_keys(3, 5))  # the program of the test below
+    lv = rollouts.episode_levels(env, params, rollouts.episode_keys(3, 5))  # the program of the test below
     path = str(tmp_path_factory.mktemp("levels") / "dynamic-v1.npz")
     levels.save(path, lv, levels.meta_for(env, "dynamic-v1", seed=3))
     return env, params, lv, path
@@ -34,8 +34,8 @@ def saved(tmp_path_factory):
 def test_reset_is_reset_to_level_of_sample_level_bit_for_bit(saved):
     """Sampled and reset in separate programs, the reset is bit for bit the one-program reset
     (v0's resets are pinned by tests/test_worlds.py, through the same two halves)."""
-    env, params, lv, _ = saved  # evaluation.episode_levels: sample_level of each key's reset half
-    reset_keys = jax.vmap(lambda k: jax.random.split(k)[0])(evaluation.episode_keys(3, 5))
+    env, params, lv, _ = saved  # rollouts.episode_levels: sample_level of each key's reset half
+    reset_keys = jax.vmap(lambda k: jax.random.split(k)[0])(rollouts.episode_keys(3, 5))
     want = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(reset_keys, params)
     got = jax.jit(jax.vmap(env.reset_to_level, in_axes=(0, None)))(lv, params)
     jax.tree.map(np.testing.assert_array_equal, got, want)
@@ -59,7 +59,7 @@ def test_committed_benchmark_levels_are_seed_0_of_every_v1_scenario(saved):
         assert levels.num_levels(lv) == 1000 and meta["seed"] == 0, name
     # They are today's generator's levels (the first five, sampled here in a smaller batch: equal to rounding).
     first = levels.take(lv, slice(0, 5))
-    want = evaluation.episode_levels(env, jaxnav.make(name)[1], evaluation.episode_keys(0, 5))
+    want = rollouts.episode_levels(env, jaxnav.make(name)[1], rollouts.episode_keys(0, 5))
     for field in ("num_vertices", "active", "dynamic", "noise_key"):
         np.testing.assert_array_equal(getattr(first, field), getattr(want, field))
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=1e-5), first, want)
@@ -121,23 +121,23 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     """save_levels.py writes the maps of a seeded evaluation; evaluate(levels=...) and eval.py
     --levels on them give that evaluation's numbers, episode for episode."""
     hp = agents.HParams(algorithm="td3")
-    stacked = jax.vmap(lambda k: evaluation.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
     pol = str(tmp_path / "pol" / "td3")
-    evaluation.save_policies(pol, stacked, {}, "td3", {"world": "v1"})
+    policies.save_policies(pol, stacked, {}, "td3", {"world": "v1"})
     out = str(tmp_path / "static1-v1.npz")
     assert _script("scripts/save_levels.py").main(["--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", out]) == 0
     env, params = jaxnav.make("static1-v1")
     lv, meta = levels.load(out, env=env, scenario="static1-v1")
     assert meta["seed"] == 4 and meta["levels"] == 5
-    keys = evaluation.episode_keys(4, 5)
-    jax.tree.map(np.testing.assert_array_equal, lv, evaluation.episode_levels(env, params, keys))
-    want = evaluation.evaluate(env, params, hp, stacked, keys)
-    got = evaluation.evaluate(env, params, hp, stacked, keys, levels=lv)
+    keys = rollouts.episode_keys(4, 5)
+    jax.tree.map(np.testing.assert_array_equal, lv, rollouts.episode_levels(env, params, keys))
+    want = rollouts.evaluate(env, params, hp, stacked, keys)
+    got = rollouts.evaluate(env, params, hp, stacked, keys, levels=lv)
     jax.tree.map(np.testing.assert_array_equal, got, want)
-    other = evaluation.evaluate(env, params, hp, stacked, evaluation.episode_keys(5, 5), levels=lv)
+    other = rollouts.evaluate(env, params, hp, stacked, rollouts.episode_keys(5, 5), levels=lv)
     assert not np.array_equal(other["return"], want["return"])  # same maps, other step noise
     with pytest.raises(ValueError, match="5 levels for 4 episode keys"):
-        evaluation.evaluate(env, params, hp, stacked, keys[:4], levels=lv)
+        rollouts.evaluate(env, params, hp, stacked, keys[:4], levels=lv)
 
     cli = _script("eval.py")
     assert cli.main(["--policies", pol, "--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", str(tmp_path / "a")]) == 0

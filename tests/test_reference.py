@@ -8,7 +8,7 @@ import numpy as np
 
 import jaxnav
 from jaxnav.env import level_plans, levels, planning, reference
-from jaxnav.rl import evaluation
+from jaxnav.rl import rollouts
 
 ENV, P = jaxnav.make("static1-v1")
 
@@ -46,7 +46,7 @@ SEALED = [rect(6.5, 5.5, 9.5, 5.7), rect(6.5, 8.3, 9.5, 8.5), rect(6.5, 5.5, 6.7
 def test_open_maps_reached_without_collision_the_empty_one_straight_and_a_sealed_goal_held_off():
     empty = level([], START, GOAL, yaw=2.5)  # facing away from the goal: it turns in place first
     lv = stack(empty, level(DOOR, START, GOAL), level(SEALED, START, GOAL))
-    plans, out = fly(ENV, P, lv, evaluation.episode_keys(0, 3))
+    plans, out = fly(ENV, P, lv, rollouts.episode_keys(0, 3))
     assert out["goal"][:2].all() and not out["collision"].any()
     np.testing.assert_allclose(plans.margin[:2], reference.MARGIN)  # both planned with the full margin
     straight = np.linalg.norm(GOAL - START) - P.goal_radius
@@ -60,10 +60,10 @@ def test_open_maps_reached_without_collision_the_empty_one_straight_and_a_sealed
 def test_streamed_reference_replays_one_episode_per_level_and_never_collides_on_static_maps():
     env, params = jaxnav.make("static2-v1")
     assert env == ENV  # the same sizes: the compiled programs above serve
-    keys = evaluation.episode_keys(3, 3)  # two solvable levels, one closed
-    lv = evaluation.episode_levels(env, params, keys)
+    keys = rollouts.episode_keys(3, 3)  # two solvable levels, one closed
+    lv = rollouts.episode_levels(env, params, keys)
     plans, want = fly(env, params, lv, keys)
-    got = evaluation.evaluate_reference(env, params, keys, levels=lv, slots=2, plans=plans)  # a slot refills
+    got = rollouts.evaluate_reference(env, params, keys, levels=lv, slots=2, plans=plans)  # a slot refills
     for name in ("goal", "collision", "length"):
         np.testing.assert_array_equal(got[name], want[name], err_msg=name)
     np.testing.assert_allclose(got["path_length"], want["path_length"], rtol=1e-5)

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from jaxnav.rl.evaluation import METRICS, across_seeds
+from jaxnav.rl.statistics import METRICS, across_seeds
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -290,7 +290,7 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
 def _planned_report(tmp_path, folder="planned"):
     """An eval.json as eval.py writes it since levels are planned (the parts the scripts read)."""
     seeds = np.arange(10) / 1000
-    from jaxnav.rl.evaluation import PLANNING_METRICS
+    from jaxnav.rl.statistics import PLANNING_METRICS
     results, reference, planning = {}, {}, {}
     for env, dynamic in (("static1-v1", False), ("dynamic-v1", True)):
         summary = {m: across_seeds(0.5 + seeds) for m in METRICS + PLANNING_METRICS}

@@ -7,7 +7,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxnav.rl import agents, evaluation
+from jaxnav.rl import agents, policies
 from jaxnav.rl.experiment import Run, RunConfig, run
 from test_training import MACHINERY_ENV, TINY
 
@@ -76,7 +76,7 @@ def test_sweep_folders_are_keyed_by_configuration_and_evaluated_per_configuratio
     assert labels == ["actor_lr=0.0001,critic_lr=0.0001", "actor_lr=0.0001,critic_lr=0.001",
                       "actor_lr=0.001,critic_lr=0.0001", "actor_lr=0.001,critic_lr=0.001"]
     for c, (name, setting) in enumerate(zip(labels, config.settings())):
-        hp, params, meta = evaluation.load_policies(str(out / "policy" / name))
+        hp, params, meta = policies.load_policies(str(out / "policy" / name))
         assert (hp.actor_lr, hp.critic_lr) == (setting["actor_lr"], setting["critic_lr"]) and meta["sweep"] == setting
         jax.tree.map(lambda p, t: np.testing.assert_array_equal(p, t[2 * c:2 * c + 2]),
                      params["actor"], jax.device_get(ts.agent.params["actor"]))

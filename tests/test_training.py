@@ -73,8 +73,8 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, td3_runne
     rows = open(tmp_path / "split" / "metrics.csv").read().splitlines()
     assert rows == open(tmp_path / "full" / "metrics.csv").read().splitlines()
     assert os.path.exists(tmp_path / "split" / "policy" / "params.msgpack")
-    from jaxnav.rl import evaluation
-    hp, params, meta = evaluation.load_policies(str(tmp_path / "split" / "policy"))
+    from jaxnav.rl import policies
+    hp, params, meta = policies.load_policies(str(tmp_path / "split" / "policy"))
     assert hp == config.hparams() and meta["episodes"] == 4
     jax.tree.map(np.testing.assert_array_equal, params["actor"], full.agent.params["actor"])
 

@@ -23,7 +23,8 @@ from jaxnav.env.navenv import EnvParams
 def _level_figures(level, params):
     solvable = planning.reachable(level, params)
     # The field is the cost (10-20 ms a level on one CPU core); a closed level skips it.
-    shortest = jax.lax.cond(solvable, lambda: planning.shortest_path_length(level, params), lambda: jnp.float32(jnp.inf))
+    shortest = jax.lax.cond(solvable, lambda: planning.shortest_path_length(level, params),
+                            lambda: jnp.float32(jnp.inf))
     return {"solvable": solvable, "shortest": shortest}
 
 

@@ -179,7 +179,7 @@ def act(plan: Plan, state, params, index=None) -> jax.Array:
 
 def rollout(env, params, level, key, the_plan: Plan | None = None) -> dict:
     """One episode of the reference from `level`, with the step keys of episode key `key` as the
-    evaluation's episodes have them (`jaxnav.rl.evaluation.rollouts`: the key's second half, split
+    evaluation's episodes have them (`jaxnav.rl.rollouts.rollouts`: the key's second half, split
     in three each step, the third to `env.step_env`), so the dynamic obstacles move as they do for
     every policy -> {goal, collision, length, path_length, ret}. Vmappable; a `while_loop` to the
     episode's end. `the_plan`: `plan(level, params)` when the caller already has it."""

@@ -7,7 +7,7 @@ ones it saw all along, and do its timeouts go round in circles?
     rec = jax.jit(lambda k: record_episodes(env, params, policy, k, history))(keys)
     census = classify(jax.device_get(rec))       # counts per class, per-episode labels
 
-`record_episodes` plays exactly the episodes of `evaluation.rollouts` (same keys, same key use;
+`record_episodes` plays exactly the episodes of `rollouts.rollouts` (same keys, same key use;
 tested) and records, per step, where the UAV was and which obstacles its (noiseless) rangefinder
 saw, and what the final step hit. `classify` (NumPy, on the host) names every episode's end; its
 docstring gives the exact rules.
@@ -90,7 +90,7 @@ def record_from(env: NavEnv, params: EnvParams, policy, key, obs0, state: EnvSta
 
 def record_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
                     max_steps: int | None = None) -> Record:
-    """The episodes of `evaluation.rollouts(env, params, policy, keys, history)`, recorded -> Record
+    """The episodes of `rollouts.rollouts(env, params, policy, keys, history)`, recorded -> Record
     with a leading (E,) axis. Jittable and vmappable. `max_steps` (static) defaults to
     `int(params.max_steps_in_episode)`; pass it when `params` is traced (one program for every scenario)."""
     T = int(params.max_steps_in_episode) if max_steps is None else max_steps

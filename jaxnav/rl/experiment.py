@@ -35,7 +35,7 @@ from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxnav
 from jaxnav.env import scenarios
-from jaxnav.rl import agents, distributed, evaluation, training
+from jaxnav.rl import agents, distributed, policies, training
 
 
 @dataclasses.dataclass
@@ -296,20 +296,20 @@ def _drop_rows_after(path: str, episode: int) -> None:
 
 
 def export_policy(path: str, config: RunConfig, ts: training.TrainState) -> str:
-    """What acting needs, for every seed (`evaluation.policy_params`), into the folder `path`; a
+    """What acting needs, for every seed (`policies.policy_params`), into the folder `path`; a
     sweep writes one such folder per configuration, `path/LABEL`, listed in `path/sweep.json`."""
-    stacked = evaluation.policy_params(distributed.to_host(ts.agent.params), config.hparams())
+    stacked = policies.policy_params(distributed.to_host(ts.agent.params), config.hparams())
     meta = {"episodes": int(distributed.to_host(ts.episode)[0]), "seeds": config.seeds, "env": config.env,
             "world": config.world}
     if not distributed.is_main():
         return path
     if not config.sweep:
-        evaluation.save_policies(path, stacked, config.hp, config.algorithm, meta)
+        policies.save_policies(path, stacked, config.hp, config.algorithm, meta)
         return path
     listing = []
     for c, setting in enumerate(config.settings()):
         rows = slice(c * config.seeds, (c + 1) * config.seeds)
-        evaluation.save_policies(os.path.join(path, label(setting)), jax.tree.map(lambda x: x[rows], stacked),
+        policies.save_policies(os.path.join(path, label(setting)), jax.tree.map(lambda x: x[rows], stacked),
                                  {**config.hp, **setting}, config.algorithm, {**meta, "sweep": setting})
         listing.append({"config": c, "label": label(setting), "setting": setting})
     with open(os.path.join(path, "sweep.json"), "w") as f:

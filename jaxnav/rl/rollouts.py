@@ -1,0 +1,220 @@
+"""Running the Monte Carlo episodes of deterministic policies (SPEC §8), vmapped over episodes
+and seeds, and of the map-aware reference on the same episodes.
+
+The scenario keys (map, start, goal, sensor noise) of episode i are a function of the evaluation
+seed and i alone, so every algorithm and every training seed meets the same episodes:
+
+    keys = episode_keys(seed=0, num_episodes=3000)
+    per_episode = evaluate(env, params, hp, stacked_params, keys)   # (S, E) per outcome
+    reference = evaluate_reference(env, params, keys)               # (E,): not learned, no seeds
+
+`rollouts` keeps every step of a batch of episodes; `stream_episodes` (under `evaluate` and
+`evaluate_reference`) runs them through slots that refill as soon as an episode ends and keeps
+only each episode's outcome (`episode_metrics`). Their metrics and intervals are in
+`jaxnav.rl.statistics`.
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax.sharding import PartitionSpec
+import numpy as np
+
+from jaxnav.env import level_plans, reference
+from jaxnav.env.levels import Level, num_levels
+from jaxnav.env.navenv import EnvParams, NavEnv
+from jaxnav.rl import agents, distributed, tao
+from jaxnav.rl.policies import policy_fn
+from jaxnav.rl.training import Episode, on_each_device, run_episode, seed_sharding
+
+
+def episode_keys(seed: int, num_episodes: int) -> jax.Array:
+    """(num_episodes, 2): the keys of the evaluation episodes; depend on `seed` only."""
+    return jax.random.split(jax.random.PRNGKey(seed), num_episodes)
+
+
+LEVEL_BATCH = 500  # levels sampled at a time (bounds memory: map sampling is the widest computation)
+
+
+@functools.partial(jax.jit, static_argnames=("env",))
+def episode_levels(env: NavEnv, params: EnvParams, keys: jax.Array) -> Level:
+    """The levels (map, start, goal, reset noise) of the episodes of `keys` (E, 2) -> Level with
+    a leading (E,) axis: each key's reset half, as `rollouts` and `evaluate` split it. One jitted
+    program, which `evaluate` and `scripts/save_levels.py` both run, so that levels saved from a
+    seed and the seed's own evaluation start from the same bits."""
+    return jax.lax.map(lambda key: env.sample_level(jax.random.split(key)[0], params), keys,
+                       batch_size=min(LEVEL_BATCH, keys.shape[0]))
+
+
+def rollouts(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
+             levels: Level | None = None) -> Episode:
+    """One episode per key with `policy` (a `tao.WindowPolicy` or `policy(window, key) -> action`)
+    -> Episode with a leading (E,) axis.
+
+    The key fixes the map, start, goal and the per-step keys (dynamic obstacles, sensor noise)
+    whatever the policy does, so every policy meets the same episodes. With `levels` (E,),
+    episode i starts from `levels[i]` instead of its key's reset, and its key drives the steps."""
+
+    def one(key, level):
+        k_reset, k_steps = jax.random.split(key)
+        obs0, state = env.reset_env(k_reset, params) if level is None else env.reset_to_level(level, params)
+        return run_episode(env, params, policy, k_steps, obs0, state, history, int(params.max_steps_in_episode))
+
+    return jax.vmap(one)(keys, levels)
+
+
+def episode_metrics(eps: Episode) -> dict:
+    """Per-episode arrays (..., E): goal, collision, timeout, length (steps), path length, return."""
+    return _outcomes(eps.goal, eps.collision, eps.length, eps.path_length, eps.ret)
+
+
+def _outcomes(goal, collision, length, path_length, ret) -> dict:
+    return {"goal": goal, "collision": collision, "timeout": ~goal & ~collision, "length": length,
+            "path_length": path_length, "return": ret}
+
+
+def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
+                    slots: int, levels: Level | None = None) -> dict:
+    """The episodes of `keys` (E, 2), `slots` at a time, each slot starting the next episode as
+    soon as its own ends -> per-episode metrics (see `episode_metrics`), arrays (E,). With
+    `levels` (E,), episode i starts from `levels[i]` (`NavEnv.reset_to_level`) instead of its
+    key's reset; the key still drives its steps. `policy` as in `rollouts`.
+
+    Same episodes, key for key, as `rollouts` (tested), but a batch of episodes no longer waits
+    for its slowest one: the loop runs about sum(lengths) / slots steps (plus one tail) instead
+    of max_steps_in_episode per batch, and keeps no per-step buffers. Every episode's start (map sampling)
+    is computed once up front, `slots` at a time; a slot that frees up gathers the next one.
+    """
+    E = keys.shape[0]
+    S = min(slots, E)
+    policy = tao.as_window_policy(policy)
+    if levels is None:
+        reset_keys = jax.vmap(jax.random.split)(keys)[:, 0]  # as `rollouts`: the key's first half resets
+        starts = jax.lax.map(lambda k: env.reset_env(k, params), reset_keys, batch_size=S)  # (E, ...)
+    else:
+        starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=S)
+    rows = jax.vmap(policy.row)
+    return _stream_slots(
+        env, params, keys, starts, S,
+        lambda obs0: dict(window=jax.vmap(lambda r: tao.init_window(r, history))(rows(obs0))),
+        lambda slot, keys: jax.vmap(policy.act)(slot["window"], keys),
+        lambda slot, obs: dict(window=jax.vmap(tao.push_window)(slot["window"], rows(obs))))
+
+
+def _stream_slots(env, params, keys, starts, slots: int, memory, act, remember) -> dict:
+    """The slot loop of `stream_episodes` for any actor: episodes of `keys` (E, 2) from `starts`
+    ((obs, state) of each, (E, ...)), `slots` at a time, each slot starting the next episode as
+    soon as its own ends -> per-episode metrics, arrays (E,).
+    memory(obs0 (S, obs_dim)) -> what a slot carries besides its state (a dict, (S, ...));
+    act(slot, keys (S, 2)) -> actions (S, 2), slot holding state, idx and memory's fields;
+    remember(slot, obs (S, obs_dim)) -> those fields after a step."""
+    E, S = keys.shape[0], slots
+    split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
+
+    def start(idx):  # (S,) episode indices -> fresh slots
+        obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
+        return dict(state=state, **memory(obs0), key=split[jnp.minimum(idx, E - 1), 1], idx=idx,
+                    length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
+
+    out = dict(goal=jnp.zeros(E + 1, bool), collision=jnp.zeros(E + 1, bool),
+               length=jnp.zeros(E + 1, jnp.int32), path_length=jnp.zeros(E + 1), ret=jnp.zeros(E + 1))
+
+    def step(carry):
+        slot, out, next_idx = carry
+        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2)
+        action = act(slot, chain[:, 1])
+        obs, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
+            chain[:, 2], slot["state"], action, params)
+        length, ret = slot["length"] + 1, slot["ret"] + reward
+        path = slot["path"] + jnp.linalg.norm(new.pos - slot["state"].pos, axis=-1)
+        ended = done & (slot["idx"] < E)
+        dest = jnp.where(ended, slot["idx"], E)  # row E collects what is not an ended episode
+        out = dict(goal=out["goal"].at[dest].set(info["goal"]),
+                   collision=out["collision"].at[dest].set(info["collision"]),
+                   length=out["length"].at[dest].set(length), path_length=out["path_length"].at[dest].set(path),
+                   ret=out["ret"].at[dest].set(ret))
+        # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
+        idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
+        going = dict(state=new, **remember(slot, obs), key=chain[:, 0], idx=idx, length=length, ret=ret, path=path)
+        pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
+        return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
+
+    carry = (start(jnp.arange(S)), out, jnp.int32(S))
+    _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["idx"] < E), step, carry)
+    return _outcomes(*(out[k][:E] for k in ("goal", "collision", "length", "path_length", "ret")))
+
+
+def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
+             slots: int = 500, devices=None, keep: int | None = None, levels: Level | None = None) -> dict:
+    """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
+
+    With `levels` (a level set of E levels, `jaxnav.env.levels`), episode i starts from level i
+    instead of the reset of key i, and key i drives its steps (dynamic obstacles, sensor noise).
+    Without, the levels are `episode_levels(env, params, keys)`: one code path, so levels saved
+    from `keys` (`scripts/save_levels.py`) give the numbers of `keys` alone, bit for bit.
+
+    Vmapped over seeds, and the seeds are sharded over `devices` (default: all local ones, as
+    in training); each seed runs its episodes through `slots` parallel slots (`stream_episodes`),
+    which bounds memory and keeps every slot busy. The scenario is a traced argument: all five
+    share one compiled program per (env sizes, hp, slots, E, keep). `keep` (memory ablation) lets
+    the policy see only its last `keep` observations (`tao.forget_past`); None: all of them."""
+    if keep is not None and not 1 <= keep <= hp.replay_history:
+        raise ValueError(f"keep must lie in [1, {hp.replay_history}] for {hp.algorithm}, got {keep!r}")
+    if levels is None:
+        levels = episode_levels(env, params, keys)
+    elif num_levels(levels) != keys.shape[0]:
+        raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
+    seeds = jax.tree.leaves(stacked)[0].shape[0]
+    sharding = seed_sharding(seeds, devices)
+    stacked = distributed.place(stacked, sharding)
+    # Several processes (jax.distributed): the episodes are the same everywhere, the seeds split.
+    params, keys, levels = distributed.replicate((params, keys, levels), sharding.mesh)
+    # Acting (deterministic) reads none of the tunable settings: with them at their defaults, one
+    # compiled program serves every configuration of a sweep (hp is a static argument).
+    acting = hp.replace(**{name: getattr(agents.HParams(), name) for name in agents.TUNABLE})
+    out = _evaluate(stacked, params, keys, levels, env, acting, slots, keep, sharding)
+    return {k: np.asarray(v) for k, v in distributed.to_host(out).items()}
+
+
+@functools.partial(jax.jit, static_argnames=("env", "hp", "slots", "keep", "sharding"))
+def _evaluate(stacked, params, keys, levels, env, hp, slots, keep, sharding):
+    def policy(p):
+        # Rows depend on their own observation only, so the past is cut from rows as from observations.
+        pi = policy_fn(hp, p)
+        return pi if keep is None else pi._replace(act=lambda rows, key: pi.act(tao.forget_past(rows, keep), key))
+
+    def seeds(stacked, params, keys, levels):
+        return jax.vmap(lambda p: stream_episodes(env, params, policy(p), keys, hp.history, slots, levels))(stacked)
+    same = PartitionSpec()  # every device meets every episode; each runs its own seeds
+    return on_each_device(seeds, sharding, (sharding.spec, same, same, same))(stacked, params, keys, levels)
+
+
+def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: Level | None = None,
+                       slots: int = 500, plans: reference.Plan | None = None) -> dict:
+    """The map-aware reference (`jaxnav.env.reference`) on the episodes of `keys` (E, 2) ->
+    per-episode metrics, arrays (E,) (as `stream_episodes`), plus `margin` and `start_cost` of its
+    plans. The same episodes as `evaluate`'s, key for key: level i (default `episode_levels` of
+    the keys) and the step keys of key i (dynamic obstacles). Not a learned policy and no seeds."""
+    if levels is None:
+        levels = episode_levels(env, params, keys)
+    elif num_levels(levels) != keys.shape[0]:
+        raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
+    plans = level_plans.reference_plans(params, levels) if plans is None else plans
+    out = _stream_reference(env, params, keys, levels, jax.tree.map(jnp.asarray, plans), min(slots, keys.shape[0]))
+    out = {k: np.asarray(v) for k, v in out.items()}
+    out.update(margin=np.asarray(plans.margin), start_cost=np.asarray(plans.start_cost))
+    return out
+
+
+@functools.partial(jax.jit, static_argnames=("env", "slots"))
+def _stream_reference(env, params, keys, levels, plans, slots):
+    """`stream_episodes` for the reference: each slot acts on its state and reads its level's
+    plan by index."""
+    E = keys.shape[0]
+    starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=slots)
+    act = jax.vmap(lambda state, i: reference.act(plans, state, params, index=i))
+    return _stream_slots(env, params, keys, starts, slots, lambda obs0: {},
+                         lambda slot, keys: act(slot["state"], jnp.minimum(slot["idx"], E - 1)),
+                         lambda slot, obs: {})

@@ -1,0 +1,132 @@
+"""Statistics of evaluated episodes: per-seed metrics, their spread across seeds, and intervals.
+
+    per_seed = seed_metrics(per_episode, float(params.dt), plans)   # (S, E) arrays -> (S,) per metric
+    table = {m: across_seeds(per_seed[m]) for m in METRICS}         # mean, std, 95% t-interval across seeds
+    row = episode_summary(reference_episodes, float(params.dt), plans)  # (E,), no seeds: Wilson intervals
+
+NumPy and scipy on the host, on the per-episode outcomes that `jaxnav.rl.rollouts` returns; `plans`
+are `jaxnav.env.level_plans.plan_levels` of the episodes' levels, from which come SPL and the goal
+rates among the episodes called solvable and the others (`PLANNING_METRICS`).
+"""
+from __future__ import annotations
+
+import math
+
+import jax
+import numpy as np
+from scipy import stats
+
+METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_goal", "path_length", "return")
+# With `level_plans.plan_levels`'s figures: SPL (over the solvable episodes, S = 0 for a failure), the goal
+# rate among the solvable episodes, and among the others (the lattice is conservative: an episode
+# it calls closed may still be won, through a gap it over-closes).
+PLANNING_METRICS = ("spl", "goal_rate_solvable", "goal_rate_unsolvable")
+RATES = ("goal_rate", "collision_rate", "timeout_rate", "goal_rate_solvable", "goal_rate_unsolvable")
+Z95 = 1.959963984540054  # the normal 97.5% quantile
+
+
+def seed_metrics(per_episode: dict, dt: float, plans: dict | None = None) -> dict:
+    """Aggregate per-episode arrays (S, E) to per-seed metrics (S,).
+
+    velocity, time_to_goal and path_length are means over the seed's successful episodes (NaN
+    for a seed that never reached the goal); the rates and the return are over all episodes.
+    With `plans` (`jaxnav.env.level_plans.plan_levels` of the E levels), also `PLANNING_METRICS`:
+
+    - spl: the mean over the solvable episodes i of S_i · ℓ̂_i / max(ℓ_i, ℓ̂_i), S_i = 1 when the
+      goal was reached and 0 otherwise, ℓ_i the path flown, ℓ̂_i the shortest path's length
+      (Anderson et al. 2018, with the lattice's ℓ̂ ≥ ℓ* for ℓ*);
+    - goal_rate_solvable, goal_rate_unsolvable: the goal rate among the solvable episodes and
+      among the others (NaN where there are none)."""
+    goal = np.asarray(per_episode["goal"], bool)
+    length = np.asarray(per_episode["length"], np.float64)
+    path = np.asarray(per_episode["path_length"], np.float64)
+    n_goal = goal.sum(-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        over_goal = lambda x: np.where(n_goal > 0, (x * goal).sum(-1) / n_goal, np.nan)
+        out = {
+            "goal_rate": goal.mean(-1),
+            "collision_rate": np.asarray(per_episode["collision"], bool).mean(-1),
+            "timeout_rate": np.asarray(per_episode["timeout"], bool).mean(-1),
+            "velocity": over_goal(path / np.maximum(length * dt, 1e-9)),
+            "time_to_goal": over_goal(length * dt),
+            "path_length": over_goal(path),
+            "return": np.asarray(per_episode["return"], np.float64).mean(-1),
+        }
+        if plans is not None:
+            solvable = np.broadcast_to(np.asarray(plans["solvable"], bool), goal.shape)
+            short = np.where(solvable, np.asarray(plans["shortest"], np.float64), 0.0)
+            n_s, n_u = solvable.sum(-1), (~solvable).sum(-1)
+            credit = np.where(goal & solvable, short / np.maximum(np.maximum(path, short), 1e-9), 0.0)
+            out["spl"] = np.where(n_s > 0, credit.sum(-1) / n_s, np.nan)
+            out["goal_rate_solvable"] = np.where(n_s > 0, (goal & solvable).sum(-1) / n_s, np.nan)
+            out["goal_rate_unsolvable"] = np.where(n_u > 0, (goal & ~solvable).sum(-1) / n_u, np.nan)
+        return out
+
+
+def across_seeds(values: np.ndarray) -> dict:
+    """Mean, std (ddof 1), 95% t-interval half-width, 10th/90th percentiles over seeds (NaNs
+    dropped)."""
+    v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v)]
+    n = len(v)
+    if n == 0:
+        return {"mean": math.nan, "std": math.nan, "ci95": math.nan, "p10": math.nan, "p90": math.nan, "n": 0}
+    std = float(v.std(ddof=1)) if n > 1 else 0.0
+    ci95 = float(stats.t.ppf(0.975, n - 1)) * std / math.sqrt(n) if n > 1 else math.nan  # Student t, n - 1 dof
+    return {"mean": float(v.mean()), "std": std, "ci95": ci95,
+            "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)), "n": n}
+
+
+def wilson(k, n, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k / n -> (low, high); (nan, nan) for n = 0."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
+
+
+def episode_summary(per_episode: dict, dt: float, plans: dict | None = None) -> dict:
+    """Metrics of one set of episodes (arrays (E,); e.g. the reference's, which has no seeds), each
+    as {mean, low, high, n}: the rates with Wilson 95% intervals (n: the episodes counted), the
+    other metrics (SPL, velocity, time to goal, path length, return) with normal 95% intervals of
+    the mean over episodes (n: the episodes averaged)."""
+    one = jax.tree.map(lambda x: np.asarray(x)[None], per_episode)
+    means = {m: float(v[0]) for m, v in seed_metrics(one, dt, plans).items()}
+    goal = np.asarray(per_episode["goal"], bool)
+    length = np.asarray(per_episode["length"], np.float64)
+    path = np.asarray(per_episode["path_length"], np.float64)
+    solvable = np.ones_like(goal) if plans is None else np.asarray(plans["solvable"], bool)
+    short = np.where(solvable, np.asarray(plans["shortest"], np.float64), 0.0) if plans is not None else None
+    counted = {"goal_rate": (goal, None), "collision_rate": (np.asarray(per_episode["collision"], bool), None),
+               "timeout_rate": (np.asarray(per_episode["timeout"], bool), None),
+               "goal_rate_solvable": (goal, solvable), "goal_rate_unsolvable": (goal, ~solvable)}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        samples = {"velocity": (path / np.maximum(length * dt, 1e-9))[goal], "time_to_goal": (length * dt)[goal],
+                   "path_length": path[goal], "return": np.asarray(per_episode["return"], np.float64)}
+        if plans is not None:
+            samples["spl"] = np.where(goal, short / np.maximum(np.maximum(path, short), 1e-9), 0.0)[solvable]
+    out = {}
+    for m, mean in means.items():
+        if m in counted:
+            hit, among = counted[m]
+            among = np.ones_like(hit) if among is None else among
+            k, n = int((hit & among).sum()), int(among.sum())
+            low, high = wilson(k, n)
+        else:
+            x = samples[m]
+            n = len(x)
+            half = Z95 * float(x.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+            low, high = mean - half, mean + half
+        out[m] = {"mean": mean, "low": low, "high": high, "n": n}
+    return out
+
+
+def solvable_share(plans: dict) -> dict:
+    """The share of the levels called solvable -> {mean, low, high (Wilson 95%), solvable, n}: a
+    property of the levels, the same for every policy evaluated on them."""
+    solvable = np.asarray(plans["solvable"], bool)
+    k, n = int(solvable.sum()), int(solvable.size)
+    low, high = wilson(k, n)
+    return {"mean": k / n if n else math.nan, "low": low, "high": high, "solvable": k, "n": n}

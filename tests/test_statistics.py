@@ -1,0 +1,60 @@
+"""`jaxnav.rl.statistics`: the t-interval across seeds, SPL and the goal rates among the solvable
+episodes by hand, Wilson intervals, and the Wilson figures of the committed eval.json files."""
+import math
+
+import jax
+import numpy as np
+
+from jaxnav.rl import statistics
+
+
+def test_across_seeds_interval():
+    s = statistics.across_seeds(np.array([0.8, 0.9, 1.0, np.nan]))
+    assert s["n"] == 3 and abs(s["mean"] - 0.9) < 1e-12
+    np.testing.assert_allclose(s["ci95"], 4.303 * 0.1 / math.sqrt(3), rtol=1e-4)
+    # Textbook 97.5% t quantiles at 9 (ten seeds), 12 and 40 degrees of freedom, between and past
+    # the rows such tables usually stop at.
+    for n, t in ((10, 2.262), (13, 2.179), (41, 2.021)):
+        v = np.arange(n, dtype=float)
+        np.testing.assert_allclose(statistics.across_seeds(v)["ci95"], t * v.std(ddof=1) / math.sqrt(n), rtol=3e-4)
+    assert math.isnan(statistics.across_seeds(np.array([0.5]))["ci95"])
+
+
+PLANS = {"solvable": np.array([True, True, False, True]), "shortest": np.array([4.0, 5.0, np.inf, 2.0])}
+
+
+def synthetic(goal, path):
+    goal = np.asarray(goal, bool)
+    collision = np.zeros_like(goal)
+    return {"goal": goal, "collision": collision, "timeout": ~goal, "length": np.full(goal.shape, 10),
+            "path_length": np.asarray(path, float), "return": np.zeros(goal.shape)}
+
+
+def test_spl_and_the_solvable_only_goal_rate_by_hand():
+    # Two seeds on four episodes; episode 2 is not solvable (ℓ̂ = inf), so it counts for neither.
+    per_ep = synthetic([[1, 0, 1, 1], [0, 1, 0, 0]], [[5.0, 3.0, 6.0, 1.5], [2.0, 10.0, 1.0, 1.0]])
+    m = statistics.seed_metrics(per_ep, 0.3, PLANS)
+    # seed 0: 4/max(5, 4) + 0 + 2/max(1.5, 2) over 3 solvable episodes; seed 1: 5/max(10, 5) over 3
+    np.testing.assert_allclose(m["spl"], [(0.8 + 0.0 + 1.0) / 3, 0.5 / 3])
+    np.testing.assert_allclose(m["goal_rate_solvable"], [2 / 3, 1 / 3])
+    np.testing.assert_allclose(m["goal_rate_unsolvable"], [1.0, 0.0])
+    np.testing.assert_allclose(m["goal_rate"], [0.75, 0.25])  # the old metrics do not move
+    assert set(statistics.seed_metrics(per_ep, 0.3)) == set(statistics.METRICS)  # without plans: as before
+    closed = {"solvable": np.zeros(4, bool), "shortest": np.full(4, np.inf)}
+    assert np.isnan(statistics.seed_metrics(per_ep, 0.3, closed)["spl"]).all()
+    share = statistics.solvable_share(PLANS)
+    assert share["mean"] == 0.75 and share["solvable"] == 3 and share["n"] == 4
+
+
+def test_wilson_intervals_and_the_single_run_summary():
+    np.testing.assert_allclose(statistics.wilson(16, 20), (0.5840, 0.9193), atol=1e-4)  # textbook values
+    np.testing.assert_allclose(statistics.wilson(0, 20), (0.0, 3.8415 / 23.8415), atol=1e-4)
+    assert statistics.wilson(20, 20)[1] == 1.0 and all(math.isnan(x) for x in statistics.wilson(0, 0))
+    one = jax.tree.map(lambda x: x[0], synthetic([[1, 0, 1, 1]], [[5.0, 3.0, 6.0, 1.5]]))
+    s = statistics.episode_summary(one, 0.3, PLANS)
+    assert s["goal_rate"]["n"] == 4 and s["goal_rate_solvable"]["n"] == 3 and s["spl"]["n"] == 3
+    np.testing.assert_allclose([s["goal_rate_solvable"]["low"], s["goal_rate_solvable"]["high"]],
+                               statistics.wilson(2, 3))
+    np.testing.assert_allclose(s["spl"]["mean"], 0.6)
+    half = statistics.Z95 * np.std([0.8, 0.0, 1.0], ddof=1) / math.sqrt(3)
+    np.testing.assert_allclose([s["spl"]["low"], s["spl"]["high"]], [0.6 - half, 0.6 + half])
