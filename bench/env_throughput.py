@@ -7,6 +7,7 @@
     python bench/env_throughput.py --devices 2      # also the batch split over 2 host devices
     python bench/env_throughput.py --vector-width 512   # also vmap(step) compiled for 512-bit vectors
     python bench/env_throughput.py --worlds v1 v2   # vmap(step) on training of each world, back to back
+    python bench/env_throughput.py --pool 10000     # training-v2 resetting from a pool of levels, vs training-v1
 
 Every rollout keeps what a consumer reads from a step, the observation, the reward and `done`
 (it sums them into its output), so XLA cannot delete the sensor or the reward as dead code. For
@@ -30,6 +31,7 @@ import argparse
 import os
 import platform
 import sys
+import time
 
 if "--devices" in sys.argv:  # host devices must be set before jax starts
     n = sys.argv[sys.argv.index("--devices") + 1]
@@ -60,12 +62,14 @@ def select_step(env: jaxnav.NavEnv):
     return step
 
 
-def local_rollout(env: jaxnav.NavEnv, step, n: int, steps: int):
-    """key, params -> the sum of every observation, reward and done of `steps` steps of n envs."""
+def local_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, env_reset=None):
+    """key, params -> the sum of every observation, reward and done of `steps` steps of n envs
+    (reset by `env_reset`, default `env.reset`)."""
+    env_reset = env.reset if env_reset is None else env_reset
 
     def rollout(key, params):
         k0, k1 = jax.random.split(key)
-        _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k0, n), params)
+        _, state = jax.vmap(env_reset, in_axes=(0, None))(jax.random.split(k0, n), params)
         vstep = jax.vmap(step, in_axes=(0, 0, 0, None))
 
         def body(carry, k):
@@ -80,10 +84,11 @@ def local_rollout(env: jaxnav.NavEnv, step, n: int, steps: int):
     return rollout
 
 
-def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1, compiler_options=None):
+def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1, compiler_options=None,
+                 env_reset=None):
     """The jitted rollout; with several devices each runs n / devices envs (`shard_map`)."""
     if devices == 1:
-        return jax.jit(local_rollout(env, step, n, steps), compiler_options=compiler_options)
+        return jax.jit(local_rollout(env, step, n, steps, env_reset), compiler_options=compiler_options)
     mesh = Mesh(np.array(jax.devices()[:devices]), ("env",))
     inner = local_rollout(env, step, n // devices, steps)
     # check_vma=False: a reset state's counters are constants, which shard_map's loop-carry type
@@ -121,6 +126,38 @@ def compare_worlds(args) -> int:
             base = base or (sps, rps)
             print(f"training-{w} {n:>5} envs: vmap(step) {sps:>10,.0f} steps/s ({sps / base[0]:.2f}x), "
                   f"resets {rps:>9,.0f}/s ({rps / base[1]:.2f}x)", flush=True)
+    return 0
+
+
+def compare_pool(args) -> int:
+    """`--pool N`: vmap(step) on training-v2 with its auto-reset drawing from a pool of N levels
+    (`jaxnav.env.wrappers.LevelPool`), beside training-v1 and plain training-v2, timed in turns."""
+    from jaxnav.env.wrappers import LevelPool, sample_pool
+
+    envs = [1024] if args.envs == [1, 64, 1024, 4096] else args.envs
+    v1, p1 = jaxnav.make("training-v1")
+    v2, p2 = jaxnav.make("training-v2")
+    pooled = LevelPool(v2)
+    t0 = time.perf_counter()
+    pool = jax.block_until_ready(sample_pool(v2, jax.random.PRNGKey(1), args.pool, p2))
+    made = time.perf_counter() - t0
+    print(f"# jax {jax.__version__}, {os.cpu_count()} cpus, {platform.processor() or platform.machine()}; a pool of "
+          f"{args.pool:,} training-v2 levels made in {made:.0f} s (compilation included); medians of {args.repeats} "
+          f"turns of {args.steps} steps")
+    for n in envs:
+        progs = {"training-v1": (make_rollout(v1, v1.step, n, args.steps, env_reset=v1.reset), p1),
+                 "training-v2": (make_rollout(v2, v2.step, n, args.steps, env_reset=v2.reset), p2),
+                 f"training-v2, pool of {args.pool:,}": (make_rollout(v2, pooled.step, n, args.steps,
+                                                                        env_reset=pooled.reset), pool)}
+        times = {name: [] for name in progs}
+        key = jax.random.PRNGKey(0)
+        for _ in range(args.repeats):
+            for name, (roll, params) in progs.items():
+                times[name].append(median_time(roll, key, params, repeats=1))
+        base = n * args.steps / float(np.median(times["training-v1"]))
+        for name in progs:
+            sps = n * args.steps / float(np.median(times[name]))
+            print(f"{name:>28} {n:>5} envs: vmap(step) {sps:>10,.0f} steps/s ({sps / base:.2f}x training-v1)", flush=True)
     return 0
 
 
@@ -198,7 +235,11 @@ def main() -> None:
                         "in bits (CPU: xla_cpu_prefer_vector_width; 512 on AVX-512 CPUs)")
     parser.add_argument("--worlds", nargs="+", default=None, help="only compare vmap(step) and resets on `training` "
                         "of these world versions at --envs (default 1024), timed in turns, with each one's ratio to the first")
+    parser.add_argument("--pool", type=int, default=0, help="only compare vmap(step) on training-v2 resetting from a "
+                        "pool of this many levels with training-v1 and plain training-v2 at --envs (default 1024)")
     args = parser.parse_args()
+    if args.pool:
+        return compare_pool(args)
     if args.worlds:
         return compare_worlds(args)
     if args.quick:

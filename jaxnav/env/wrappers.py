@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxnav.env import autoreset
 from jaxnav.env.spaces import Box
 
 
@@ -203,3 +204,63 @@ class EpisodeStatistics(_Wrapper):
                             length_sum=t.length_sum + d * length)
         new = StatisticsState(env_state, jnp.where(done, 0.0, ret), jnp.where(done, 0, length), totals)
         return obs, new, reward, done, info
+
+
+@struct.dataclass
+class PoolParams:
+    """`LevelPool`'s params: the scenario's `EnvParams` and the pool, a `Level` with a leading
+    (N,) axis. Both are traced, so one compiled program serves any pool of the same size, and a
+    UED method can pass a new buffer of levels at every call."""
+
+    env_params: Any
+    levels: Any
+
+
+class LevelPool(_Wrapper):
+    """Auto-reset from a pool of levels instead of planning a fresh map at every reset.
+
+    A reset (`reset`, and the auto-reset inside `step`) draws one level uniformly from
+    `params.levels` and starts from it with fresh sensor noise (the level's map, start, goal,
+    heading and obstacle velocities; `NavEnv.reset_to_level`). The pool is made once by the
+    world's own sampler (`sample_pool`) or is any level set (`jaxnav.env.levels.load`, a UED
+    buffer). What it changes: training meets an empirical distribution of N maps rather than the
+    world's, so a policy may overfit a small pool; see docs/environment.md for the size we
+    recommend. The wrapped env's own behaviour, and `NavEnv` without this wrapper, are unchanged."""
+
+    @property
+    def default_params(self):
+        raise ValueError("LevelPool has no default params: build them with sample_pool(env, key, size, params) "
+                         "or PoolParams(env_params, levels)")
+
+    def observation_space(self, params: PoolParams | None = None):
+        return self._env.observation_space(None if params is None else params.env_params)
+
+    def action_space(self, params: PoolParams | None = None):
+        return self._env.action_space(None if params is None else params.env_params)
+
+    def reset(self, key: jax.Array, params: PoolParams):
+        """key -> obs (obs_dim,), state: a uniformly drawn level of the pool, fresh noise."""
+        k_pick, k_noise = jax.random.split(key)
+        size = jax.tree.leaves(params.levels)[0].shape[0]
+        level = jax.tree.map(lambda x: x[jax.random.randint(k_pick, (), 0, size)], params.levels)
+        return self._env.reset_to_level(level.replace(noise_key=k_noise), params.env_params)
+
+    def step(self, key, state, action, params: PoolParams):
+        """`NavEnv.step` with its auto-reset drawing from the pool (only the finished envs reset,
+        `jaxnav.env.autoreset.where_done`) -> obs, state, reward, done, info."""
+        key_step, key_reset = jax.random.split(key)
+        obs_st, state_st, reward, done, info = self._env.step_env(key_step, state, action, params.env_params)
+        obs, state = autoreset.where_done(self.reset, done, key_reset, obs_st, state_st, params)
+        info["final_observation"] = obs_st
+        return obs, state, reward, done, info
+
+
+def sample_pool(env, key: jax.Array, size: int, params=None, batch: int = 500) -> PoolParams:
+    """A pool of `size` levels drawn by the world's own sampler (`env.sample_level`), `batch` at
+    a time (map sampling is the widest computation) -> PoolParams for `LevelPool(env)`."""
+    if not isinstance(size, int) or size < 1:
+        raise ValueError(f"size must be an integer >= 1, got {size!r}")
+    params = env.default_params if params is None else params
+    levels = jax.jit(lambda keys, p: jax.lax.map(lambda k: env.sample_level(k, p), keys, batch_size=min(batch, size)))(
+        jax.random.split(key, size), params)
+    return PoolParams(params, levels)
