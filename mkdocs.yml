@@ -12,6 +12,7 @@ theme:
 
 nav:
   - Home: index.md
+  - Environment card: env_card.md
   - Environment: environment.md
   - Training: training.md
   - Evaluation: evaluation.md

@@ -8,11 +8,13 @@ import argparse
 import os
 
 import jax
-import matplotlib.pyplot as plt
+import matplotlib
 
-import jaxnav
-import jaxnav.env.render
-from jaxnav.env.render import draw_state
+matplotlib.use("Agg")  # a file, never a window
+import matplotlib.pyplot as plt  # noqa: E402
+
+import jaxnav  # noqa: E402
+from jaxnav.env import render  # noqa: E402
 
 
 def main() -> None:
@@ -31,8 +33,8 @@ def main() -> None:
             _, state = jax.jit(env.reset)(jax.random.PRNGKey(args.seed + i), params)
             z_s, z_d, rho = jaxnav.SCENARIOS[name.rsplit("-", 1)[0]]
             title = f"{name}: {z_s}/{z_d} obstacles, ρ={rho}"
-            jaxnav.env.render.save_state(os.path.join(args.out, f"{name}.png"), env, state, params, title=title)
-            draw_state(axes[i], env, state, params, title=title)
+            render.save_state(os.path.join(args.out, f"{name}.png"), env, state, params, title=title)
+            render.draw_state(axes[i], env, state, params, title=title)
         fig.tight_layout()
         fig.savefig(os.path.join(args.out, f"all-{version}.png"), dpi=90)
         plt.close(fig)

@@ -1,0 +1,34 @@
+"""The runnable examples of docs/examples/, each run as a user runs it, at a small size."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+EXAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "examples")
+
+
+def run_example(name, tmp_path, *args):
+    out = subprocess.run([sys.executable, os.path.join(EXAMPLES, name), *args], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out.stdout
+
+
+@pytest.mark.slow
+def test_random_rollout_writes_a_gif(tmp_path):
+    text = run_example("random_rollout.py", tmp_path, "--envs", "4", "--steps", "40", "--gif", "e.gif")
+    assert "episodes ended" in text and os.path.getsize(tmp_path / "e.gif") > 1000
+
+
+@pytest.mark.slow
+def test_levels_and_pool_round_trip(tmp_path):
+    text = run_example("levels_and_pool.py", tmp_path, "--levels", "12", "--envs", "4", "--steps", "40", "--out", "l.npz")
+    assert "identical True" in text and "reset from the pool" in text and (tmp_path / "l.npz").exists()
+
+
+@pytest.mark.slow
+def test_rejax_ppo_prints_its_goal_rate(tmp_path):
+    pytest.importorskip("rejax")
+    text = run_example("rejax_ppo.py", tmp_path, "--steps", "32768", "--episodes", "8")
+    assert "rejax PPO, 32,768 steps on training-v2: goal rate" in text
