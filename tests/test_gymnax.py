@@ -100,10 +100,12 @@ def _python(code: str) -> str:
 
 
 @pytest.mark.slow
-def test_import_jaxnav_leaves_gymnax_alone_until_it_is_imported():
+def test_import_jaxnav_leaves_gymnax_alone_and_the_gymnax_module_registers():
     assert _python("import sys, jaxnav\n"
                    "assert 'gymnax' not in sys.modules  # nor JAX's backend started by it\n"
                    "import gymnax\n"
+                   "assert not any(i.startswith('JaxNav-') for i in gymnax.registered_envs)  # no import hook\n"
+                   "import jaxnav.env.gymnax_env\n"
                    "env, params = gymnax.make('JaxNav-training-v1')\n"
                    "print(env.name, params.max_steps_in_episode)") == "JaxNav-training-v1 300"
 

@@ -76,18 +76,14 @@ def test_no_import_cycles():
             visit(m)
 
 
-@pytest.mark.parametrize("old,new", [("geometry", "jaxnav.env.geometry"), ("levels", "jaxnav.env.levels"),
-                                     ("scenarios", "jaxnav.env.scenarios"), ("agents", "jaxnav.rl.agents"),
-                                     ("training", "jaxnav.rl.training"), ("evaluation", "jaxnav.rl.evaluation")])
-def test_flat_names_of_before_the_split_are_the_same_modules(old, new):
+@pytest.mark.parametrize("old", ["geometry", "levels", "scenarios", "agents", "training", "evaluation"])
+def test_there_are_no_flat_aliases_of_before_the_split(old):
+    # One import path per module: `jaxnav.levels` and the like were aliases until 0.2.0 (CHANGELOG).
     import jaxnav
 
-    module = importlib.import_module(new)
-    assert importlib.import_module(f"jaxnav.{old}") is module and getattr(jaxnav, old) is module
-    assert module.__spec__.name == new  # the alias does not rename the module
-    assert importlib.import_module("jaxnav.agents.common") is importlib.import_module("jaxnav.rl.agents.common")
-    exec(f"from jaxnav import {old} as flat", scope := {})
-    assert scope["flat"] is module
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module(f"jaxnav.{old}")
+    assert not hasattr(jaxnav, old)
 
 
 def test_importing_any_module_or_the_command_lines_starts_no_xla_backend():
@@ -96,8 +92,9 @@ def test_importing_any_module_or_the_command_lines_starts_no_xla_backend():
     import subprocess
     import sys
 
-    # gymnax_env is left out: `import gymnax` itself starts the backend.
-    names = [n for n in sorted(_modules()) if n != "jaxnav.env.gymnax_env"] + ["train", "eval"]
+    # gymnax_env and peer_training are left out: `import gymnax` (rejax imports it) starts the backend.
+    names = [n for n in sorted(_modules()) if n not in ("jaxnav.env.gymnax_env", "jaxnav.rl.peer_training")]
+    names += ["train", "eval"]
     probe = ("import importlib, jax._src.xla_bridge as xb\n"
              f"for n in {names!r}:\n"
              "    importlib.import_module(n)\n"

@@ -11,7 +11,7 @@ and trainers see exactly gymnax's contract. Its `step` is gymnax's, output for o
 that the auto-reset is `jaxnav.env.autoreset.where_done`: under `vmap` only the environments that
 finished sample a new map, where gymnax's base `step` resets every one and selects (tested equal):
 
-    import gymnax, jaxnav                      # importing jaxnav registers JaxNav-<scenario>-v<N>
+    import gymnax, jaxnav.env.gymnax_env       # this import registers JaxNav-<scenario>-v<N>
     env, params = gymnax.make("JaxNav-training-v1")
     obs, state = env.reset(key, params)
     obs, state, reward, terminated, truncated, info = env.step(key, state, action, params)
@@ -133,7 +133,7 @@ def _to_gymnax(box) -> spaces.Box:
 def register_all() -> list[str]:
     """Register every scenario of every world version with gymnax as `JaxNav-<scenario>-v<N>`
     (`gymnax.make(id, **overrides)` -> (GymnaxNavEnv, its params)); ids already there are kept.
-    Returns the ids. `import jaxnav` calls it when gymnax is installed."""
+    Returns the ids. Importing this module calls it."""
     import gymnax
 
     ids = []
@@ -145,6 +145,6 @@ def register_all() -> list[str]:
     return ids
 
 
-register_all()  # `import jaxnav.env.gymnax_env` first: the hook in jaxnav/__init__ found it half-loaded
+register_all()  # the one way the ids are registered: `import jaxnav.env.gymnax_env`
 
 __all__ = ["GymnaxNavEnv", "gymnax_id", "register_all"]
