@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 import jaxnav  # noqa: E402
 from jaxnav.rl import agents, policies, rollouts, training  # noqa: E402
 from timing import median_time  # noqa: E402
-from eval import DEFAULT_POLICIES  # noqa: E402
+from jaxnav.cli.evaluate import DEFAULT_POLICIES  # noqa: E402
 
 training.use_every_core()  # as eval.py
 

@@ -67,7 +67,7 @@ def path_length(rec: census.Record) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import eval as eval_cli  # the repository's eval.py: check_request, the shipped policies
+    from jaxnav.cli import evaluate as eval_cli  # eval.py's: check_request, the shipped policies
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", nargs="+", default=[eval_cli.DEFAULT_POLICIES],

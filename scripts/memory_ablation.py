@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav.rl import policies, rollouts, statistics, training  # noqa: E402
-from eval import DEFAULT_POLICIES  # noqa: E402
+from jaxnav.cli.evaluate import DEFAULT_POLICIES  # noqa: E402
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 

@@ -30,7 +30,7 @@ import jaxnav  # noqa: E402
 from jaxnav.env import scenarios  # noqa: E402
 from jaxnav.rl import agents, policies, rollouts, tao  # noqa: E402
 from jaxnav.env.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
-from eval import DEFAULT_POLICIES, check_request  # noqa: E402
+from jaxnav.cli.evaluate import DEFAULT_POLICIES, check_request  # noqa: E402
 
 
 def record(env, params, hp, one, key):

@@ -122,7 +122,7 @@ def test_setup_mistakes_end_with_a_clear_error_not_a_hang(tmp_path):
     assert _wait(procs, 120) == [2] and "different run settings" in open(f"{tmp_path / 'c'}.p0.log").read()
 
     # Bad flags, before anything starts.
-    import train
+    from jaxnav.cli import train
 
     from jaxnav.rl import distributed
 

@@ -160,7 +160,7 @@ def test_one_compiled_evaluation_serves_every_configuration_of_a_sweep():
 
 @pytest.mark.slow
 def test_eval_cli_end_to_end_and_bad_input(tmp_path):
-    import eval as eval_cli
+    from jaxnav.cli import evaluate as eval_cli
 
     hp = agents.HParams(algorithm="td3")
     stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(

@@ -139,7 +139,8 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     with pytest.raises(ValueError, match="5 levels for 4 episode keys"):
         rollouts.evaluate(env, params, hp, stacked, keys[:4], levels=lv)
 
-    cli = _script("eval.py")
+    from jaxnav.cli import evaluate as cli
+
     assert cli.main(["--policies", pol, "--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", str(tmp_path / "a")]) == 0
     assert cli.main(["--policies", pol, "--levels", out, "--seed", "4", "--out", str(tmp_path / "b")]) == 0
     a, b = (json.load(open(tmp_path / d / "eval.json")) for d in "ab")

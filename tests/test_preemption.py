@@ -23,7 +23,7 @@ import os, shutil, signal, sys
 sys.path.insert(0, os.getcwd())
 import orbax.checkpoint as ocp
 from jaxnav.rl import experiment
-import train
+from jaxnav.cli import train
 calls, die_at, stage = [0], int(os.environ.get("DIE_AT", "0")), os.environ.get("DIE_STAGE", "")
 original = experiment.save_checkpoint
 def save(out_dir, ts):

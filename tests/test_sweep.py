@@ -83,7 +83,7 @@ def test_sweep_folders_are_keyed_by_configuration_and_evaluated_per_configuratio
     log = _rows(out / "train_log.csv")
     assert list(log[0])[:5] == ["episode", "config", "actor_lr", "critic_lr", "seed"] and len(log) == 8
 
-    import eval as eval_cli
+    from jaxnav.cli import evaluate as eval_cli
 
     assert eval_cli.main(["--policies", str(out), "--episodes", "3", "--env", "training", "--out", str(tmp_path),
                           "--no-reference"]) == 0
@@ -120,7 +120,7 @@ def test_bad_sweeps_fail_clearly_naming_the_setting():
     sac.initial_state()
     np.testing.assert_array_equal(np.asarray(sac.row_hp.target_entropy), [-2.0, -2.0, -1.0, -1.0])
 
-    import train
+    from jaxnav.cli import train
 
     for argv, message in ((["--sweep", "actor_lr"], "NAME=VALUE"), (["--sweep", "actor_lr=1e-4,x"], "numbers"),
                           (["--sweep", "tau=0.1", "tau=0.2"], "twice")):
@@ -130,7 +130,7 @@ def test_bad_sweeps_fail_clearly_naming_the_setting():
 
 
 def test_algo_all_checks_every_run_before_training_any(tmp_path):
-    import train
+    from jaxnav.cli import train
 
     # exploration_std is TD3's and TAO-TD3's, not SAC's: nothing may train before SAC's run refuses.
     assert train.main(["--algo", "all", "--sweep", "exploration_std=0.1,0.2", "--out", str(tmp_path / "r")]) == 2

@@ -125,7 +125,7 @@ def test_bad_run_settings_fail_clearly(tmp_path):
 
 
 def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
-    import train
+    from jaxnav.cli import train
 
     out = tmp_path / "r"
     out.mkdir()
@@ -142,7 +142,7 @@ def test_cli_errors_exit_nonzero_without_overwriting(tmp_path):
 def test_cli_help_shows_every_hyperparameter_with_its_default():
     import dataclasses
 
-    import train
+    from jaxnav.cli import train
 
     text = " ".join(train.build_parser().format_help().split())
     for field in dataclasses.fields(agents.HParams):
@@ -160,7 +160,7 @@ def test_cli_uses_one_host_device_per_core_unless_xla_flags_are_set():
     import subprocess
     import sys
 
-    probe = "import os, train, jax; print(jax.local_device_count(), os.cpu_count())"
+    probe = "import os, jaxnav.cli.train, jax; print(jax.local_device_count(), os.cpu_count())"
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     got, cores = subprocess.run([sys.executable, "-c", probe], cwd=root, env=env, capture_output=True,

@@ -1,0 +1,51 @@
+"""The command lines: pyproject's console scripts name the `main`s of `jaxnav.cli`, eval.py and
+train.py are thin wrappers that keep the help text, and the shipped policies are found from any
+folder inside the clone, or named in one line where they are not."""
+import ast
+import os
+import tomllib
+
+import pytest
+
+from jaxnav.cli import evaluate, train
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_the_console_scripts_run_the_cli_mains():
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        scripts = tomllib.load(f)["project"]["scripts"]
+    assert scripts == {"jaxnav-train": "jaxnav.cli.train:main", "jaxnav-eval": "jaxnav.cli.evaluate:main"}
+    assert evaluate.main.__module__ == "jaxnav.cli.evaluate" and train.main.__module__ == "jaxnav.cli.train"
+
+
+@pytest.mark.parametrize("script,module", [("eval.py", evaluate), ("train.py", train)])
+def test_the_top_level_commands_are_thin_wrappers_with_the_help_text(script, module):
+    tree = ast.parse(open(os.path.join(ROOT, script)).read())
+    assert ast.get_docstring(tree, clean=False) == module.__doc__  # argparse's description: the same --help
+    imports = [n for n in tree.body if isinstance(n, ast.ImportFrom)]
+    assert [(n.module, [a.name for a in n.names]) for n in imports] == [(module.__name__, ["main"])]
+    assert len(tree.body) <= 4  # docstring, import sys, the import of main, the __main__ guard
+
+
+def test_the_shipped_policies_are_found_from_any_folder_inside_the_clone(monkeypatch):
+    shipped = os.path.join(ROOT, evaluate.SHIPPED)
+    if not os.path.isdir(shipped):
+        pytest.skip("no shipped policies beside this checkout")
+    for folder in (ROOT, os.path.join(ROOT, "docs"), os.path.join(ROOT, "jaxnav", "cli")):
+        monkeypatch.chdir(folder)
+        found = evaluate.shipped_policies()
+        assert not os.path.isabs(found)  # relative: eval.json names no machine's path
+        assert os.path.samefile(found, shipped)
+    monkeypatch.chdir(ROOT)
+    assert evaluate.shipped_policies() == evaluate.SHIPPED  # from the root, the path eval.json always had
+
+
+def test_a_missing_shipped_folder_says_in_one_line_where_they_are(tmp_path, monkeypatch, capsys):
+    nowhere = str(tmp_path / "results" / "policies" / "v2")
+    monkeypatch.setattr(evaluate, "DEFAULT_POLICIES", nowhere)
+    assert evaluate.main(["--episodes", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and evaluate.SHIPPED in err and "git repository" in err, err
+    assert evaluate.main(["--episodes", "2", "--policies", str(tmp_path / "other")]) == 2
+    assert "git repository" not in capsys.readouterr().err  # a folder asked for by name is only missing
