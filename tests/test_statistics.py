@@ -1,11 +1,16 @@
 """`jaxnav.rl.statistics`: the t-interval across seeds, SPL and the goal rates among the solvable
 episodes by hand, Wilson intervals, and the Wilson figures of the committed eval.json files."""
+import glob
+import json
 import math
+import os
 
 import jax
 import numpy as np
 
 from jaxnav.rl import statistics
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_across_seeds_interval():
@@ -58,3 +63,23 @@ def test_wilson_intervals_and_the_single_run_summary():
     np.testing.assert_allclose(s["spl"]["mean"], 0.6)
     half = statistics.Z95 * np.std([0.8, 0.0, 1.0], ddof=1) / math.sqrt(3)
     np.testing.assert_allclose([s["spl"]["low"], s["spl"]["high"]], [0.6 - half, 0.6 + half])
+
+
+def test_wilson_reproduces_every_committed_reference_interval():
+    # The committed reference rows were written by the closed-form interval before scipy computed
+    # it; each rate's low and high must come back from its mean and n alone (k = mean * n).
+    checked = 0
+    for path in sorted(glob.glob(os.path.join(ROOT, "results", "eval", "**", "eval.json"), recursive=True)):
+        with open(path) as f:
+            report = json.load(f)
+        for scenario, ref in report.get("reference", {}).items():
+            for m in statistics.RATES:
+                s = ref["summary"][m]
+                if s["n"] == 0:  # no such episodes (no closed level on v2): null in the file, nan here
+                    assert s["mean"] is None and all(math.isnan(x) for x in statistics.wilson(0, 0))
+                    continue
+                low, high = statistics.wilson(round(s["mean"] * s["n"]), s["n"])
+                where = f"{os.path.relpath(path, ROOT)} {scenario} {m}"
+                assert abs(low - s["low"]) <= 1e-9 and abs(high - s["high"]) <= 1e-9, (where, low, high, s)
+                checked += 1
+    assert checked >= 60  # 3 files with a reference section, 5 scenarios each, up to 5 rates

@@ -22,7 +22,7 @@ METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity", "time_to_g
 # it calls closed may still be won, through a gap it over-closes).
 PLANNING_METRICS = ("spl", "goal_rate_solvable", "goal_rate_unsolvable")
 RATES = ("goal_rate", "collision_rate", "timeout_rate", "goal_rate_solvable", "goal_rate_unsolvable")
-Z95 = 1.959963984540054  # the normal 97.5% quantile
+Z95 = float(stats.norm.ppf(0.975))  # the normal 97.5% quantile, 1.959963984540054
 
 
 def seed_metrics(per_episode: dict, dt: float, plans: dict | None = None) -> dict:
@@ -77,14 +77,14 @@ def across_seeds(values: np.ndarray) -> dict:
             "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)), "n": n}
 
 
-def wilson(k, n, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n -> (low, high); (nan, nan) for n = 0."""
+def wilson(k: int, n: int) -> tuple[float, float]:
+    """Wilson score 95% interval of a binomial proportion k / n -> (low, high): scipy's
+    (`binomtest(k, n).proportion_ci(method="wilson")`, no continuity correction), exactly 0 at
+    k = 0 and exactly 1 at k = n; (nan, nan) for n = 0, where scipy has no interval."""
     if n == 0:
         return math.nan, math.nan
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
+    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return (0.0 if k == 0 else float(ci.low)), (1.0 if k == n else float(ci.high))
 
 
 def episode_summary(per_episode: dict, dt: float, plans: dict | None = None) -> dict:
