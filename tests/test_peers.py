@@ -113,3 +113,26 @@ def test_a_window_policy_reads_the_whole_window_and_a_plain_one_the_last_row(tmp
     assert spec2 == spec and stacked["obs_mean"].shape == (1, 3, 4)
     with pytest.raises(FileNotFoundError, match="not a peer policy folder"):
         peers.load_policies(str(tmp_path / "nothing"))
+
+
+@pytest.mark.slow
+def test_ppo_with_the_tao_encoder_trains_and_its_file_acts_as_its_module(tmp_path):
+    config = pt.PeerConfig(agent="ppo_tao", seeds=1, history=4, total_steps=4 * UPDATE, log_every=UPDATE,
+                           chunk_logs=2, budgets=())
+    algo = pt.make_algo(config)
+    assert isinstance(algo.actor, pt.TaoGaussianPolicy) and isinstance(algo.critic, pt.TaoValue)
+    small = algo.replace(num_envs=8, num_steps=16, num_minibatches=2, num_epochs=1, total_timesteps=256, eval_freq=256)
+    ts, _ = jax.jit(small.train)(jax.random.PRNGKey(0))
+    init = small.init_state(jax.random.PRNGKey(0))
+    moved = [not np.allclose(a, b) for a, b in zip(jax.tree.leaves(init.actor_ts.params),
+                                                   jax.tree.leaves(ts.actor_ts.params))]
+    assert any(moved) and int(ts.global_step) == 256
+    stacked = jax.tree.map(lambda x: x[None], ts)
+    pt.export(str(tmp_path), config, stacked, 256)
+    spec, params, _ = peers.load_policies(str(tmp_path))
+    assert spec.network == "tao_gaussian" and spec.lstm_size == 64 and spec.history == 4
+    window = jax.random.uniform(jax.random.PRNGKey(2), (4, 23))
+    ours = peers.policy_fn(spec, jax.tree.map(lambda x: x[0], params)).act(window, jax.random.PRNGKey(0))
+    normed = small.normalize_obs(ts.obs_rms_state, window)
+    mean = small.actor.apply(ts.actor_ts.params, normed[None], method="_mean")[0]
+    np.testing.assert_allclose(np.asarray(ours), np.clip(np.asarray(mean), -1, 1), rtol=1e-5, atol=1e-6)

@@ -22,20 +22,23 @@ import json
 import os
 import time
 
+import flax.linen as nn
 import jax
+import jax.numpy as jnp
 import numpy as np
 import rejax
 
 import jaxnav
 from jaxnav.env import scenarios
 from jaxnav.env.wrappers import EpisodeStatistics, ObservationWindow
-from jaxnav.rl import distributed, experiment, peers, training
+from jaxnav.rl import distributed, experiment, networks, peers, training
 
 # Each agent: the rejax algorithm, the peer network its actor is, and the window (None: the
 # present observation alone). `ppo_window` is PPO on the stacked window: memory without recurrence.
 AGENTS = {
     "ppo": ("PPO", "gaussian_mlp", None),
     "ppo_window": ("PPO", "gaussian_mlp", "history"),
+    "ppo_tao": ("PPO", "tao_gaussian", "history"),
     "sac": ("SAC", "squashed_gaussian_mlp", None),
     "td3": ("TD3", "deterministic_mlp", None),
 }
@@ -61,7 +64,68 @@ SAC_SETTINGS = {
     "agent_kwargs": {"hidden_layer_sizes": (256, 256), "activation": "relu"},  # rejax: (64, 64) swish; the paper's MLP width
 }
 TD3_SETTINGS = dict(SAC_SETTINGS)
-SETTINGS = {"ppo": PPO_SETTINGS, "ppo_window": PPO_SETTINGS, "sac": SAC_SETTINGS, "td3": TD3_SETTINGS}
+# TAO-TD3's encoder (SPEC §6: a feature MLP on each observation of the window, an LSTM over the
+# rows, its last hidden state) as PPO's actor and, separately, its critic: PPO keeps two train
+# states, so there is no critic-trained backbone shared with the actor as in TAO-TD3.
+TAO_BACKBONE = {"feature_sizes": (128, 64), "lstm_size": 64}
+PPO_TAO_SETTINGS = {**PPO_SETTINGS,  # PPO's settings; only the networks differ (the agent's point)
+                    "agent_kwargs": {"hidden_layer_sizes": TAO_BACKBONE["feature_sizes"], "activation": "leaky_relu",
+                                     "lstm_size": TAO_BACKBONE["lstm_size"]}}
+SETTINGS = {"ppo": PPO_SETTINGS, "ppo_window": PPO_SETTINGS, "ppo_tao": PPO_TAO_SETTINGS, "sac": SAC_SETTINGS,
+            "td3": TD3_SETTINGS}
+
+
+def _gaussian_log_prob(mean, log_std, action):
+    return jnp.sum(-0.5 * ((action - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+
+
+class TaoGaussianPolicy(nn.Module):
+    """PPO's actor on TAO-TD3's encoder: window (B, H, obs_dim) -> `networks.Backbone` -> a
+    Gaussian with a state-independent log std (rejax's `GaussianPolicy` head), with the methods
+    rejax's PPO calls (`act`, `action_log_prob`, `log_prob_entropy`)."""
+
+    action_dim: int
+    feature_sizes: tuple[int, ...]
+    lstm_size: int
+
+    def setup(self):
+        self.backbone = networks.Backbone(recurrent=True, feature_sizes=self.feature_sizes, lstm_size=self.lstm_size)
+        self.action_mean = nn.Dense(self.action_dim)
+        self.action_log_std = self.param("action_log_std", nn.initializers.zeros, (self.action_dim,))
+
+    def _mean(self, obs):
+        return self.action_mean(self.backbone(obs))
+
+    def __call__(self, obs, rng):
+        action, log_prob = self.action_log_prob(obs, rng)
+        return action, log_prob, jnp.broadcast_to(self._entropy(), log_prob.shape)
+
+    def _entropy(self):
+        return jnp.sum(self.action_log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e))
+
+    def act(self, obs, rng):
+        return jnp.clip(self(obs, rng)[0], -1.0, 1.0)
+
+    def action_log_prob(self, obs, rng):
+        mean = self._mean(obs)
+        action = mean + jnp.exp(self.action_log_std) * jax.random.normal(rng, mean.shape)
+        return action, _gaussian_log_prob(mean, self.action_log_std, action)
+
+    def log_prob_entropy(self, obs, action):
+        log_prob = _gaussian_log_prob(self._mean(obs), self.action_log_std, action)
+        return log_prob, jnp.broadcast_to(self._entropy(), log_prob.shape)
+
+
+class TaoValue(nn.Module):
+    """PPO's critic on its own TAO-TD3 encoder: window (B, H, obs_dim) -> value (B,)."""
+
+    feature_sizes: tuple[int, ...]
+    lstm_size: int
+
+    @nn.compact
+    def __call__(self, obs):
+        h = networks.Backbone(recurrent=True, feature_sizes=self.feature_sizes, lstm_size=self.lstm_size)(obs)
+        return nn.Dense(1)(h).squeeze(-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,9 +189,13 @@ def make_algo(config: PeerConfig, total_steps: int | None = None):
     settings = config.settings()
     kwargs = settings.pop("agent_kwargs")
     kwargs["hidden_layer_sizes"] = tuple(kwargs["hidden_layer_sizes"])
+    lstm_size = kwargs.pop("lstm_size", None)
     cls = getattr(rejax, AGENTS[config.agent][0])
     algo = cls.create(env=env, env_params=params, total_timesteps=total_steps or config.chunk_steps,
                       eval_freq=config.log_every, skip_initial_evaluation=True, agent_kwargs=kwargs, **settings)
+    if AGENTS[config.agent][1] == "tao_gaussian":  # rejax keeps its modules as fields, replaceable
+        sizes = kwargs["hidden_layer_sizes"]
+        algo = algo.replace(actor=TaoGaussianPolicy(2, sizes, lstm_size), critic=TaoValue(sizes, lstm_size))
     return algo.replace(eval_callback=lambda algo, ts, rng: _totals(ts.env_state))
 
 
@@ -176,7 +244,8 @@ def export(path: str, config: PeerConfig, ts, steps: int, meta: dict | None = No
     settings = config.settings()["agent_kwargs"]
     spec = peers.PeerSpec(algorithm=config.agent, network=AGENTS[config.agent][1],
                           hidden=tuple(settings["hidden_layer_sizes"]), activation=settings["activation"],
-                          history=config.window, normalize=bool(config.settings().get("normalize_observations")))
+                          history=config.window, normalize=bool(config.settings().get("normalize_observations")),
+                          lstm_size=settings.get("lstm_size", 0))
     host = distributed.to_host((ts.actor_ts.params, ts.obs_rms_state.mean, ts.obs_rms_state.var))
     stacked = {"actor": host[0], "obs_mean": np.asarray(host[1]), "obs_var": np.asarray(host[2])}
     peers.save_policies(path, spec, stacked, {"env": config.env, "world": scenarios.split_name(config.env)[1],

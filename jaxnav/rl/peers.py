@@ -16,7 +16,10 @@ clipped to the action box), the squashed Gaussian's tanh of the mean (SAC), the 
 
 - `gaussian_mlp`: {"params": {"features": {"Dense_i"}, "action_mean", "action_log_std"}};
 - `squashed_gaussian_mlp`: {"params": {"features": {"Dense_i"}, "action_mean", "action_log_std"}};
-- `deterministic_mlp`: {"params": {"Dense_0", ..., "Dense_n"}}, the last one the output.
+- `deterministic_mlp`: {"params": {"Dense_0", ..., "Dense_n"}}, the last one the output;
+- `tao_gaussian`: {"params": {"backbone", "action_mean", "action_log_std"}}: TAO-TD3's encoder
+  (`jaxnav.rl.networks.Backbone`, feature MLP `hidden` then an LSTM of `lstm_size`) on the window,
+  then the Gaussian's mean (`jaxnav.rl.peer_training.TaoGaussianPolicy`).
 
 Hidden layers are Dense then the activation; the input is flattened first, so a network trained
 on `jaxnav.env.wrappers.ObservationWindow` reads its (H, obs_dim) window as one vector.
@@ -32,11 +35,12 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from jaxnav.rl import tao
+from jaxnav.rl import networks, tao
 
 FORMAT = "jaxnav-peer-policy/1"
-NETWORKS = ("gaussian_mlp", "squashed_gaussian_mlp", "deterministic_mlp")
-ACTIVATIONS = {"swish": jax.nn.swish, "relu": jax.nn.relu, "tanh": jnp.tanh, "gelu": jax.nn.gelu}
+NETWORKS = ("gaussian_mlp", "squashed_gaussian_mlp", "deterministic_mlp", "tao_gaussian")
+ACTIVATIONS = {"swish": jax.nn.swish, "relu": jax.nn.relu, "tanh": jnp.tanh, "gelu": jax.nn.gelu,
+               "leaky_relu": jax.nn.leaky_relu}
 NORM_EPS = 1e-8  # rejax's `normalize_obs`: (x - mean) / sqrt(var + 1e-8)
 
 
@@ -55,6 +59,7 @@ class PeerSpec:
     activation: str
     history: int
     normalize: bool
+    lstm_size: int = 0  # the LSTM of a `tao_gaussian` network; 0 for the MLPs
 
     def __post_init__(self):
         if self.network not in NETWORKS:
@@ -63,6 +68,9 @@ class PeerSpec:
             raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         if not isinstance(self.history, int) or self.history < 1:
             raise ValueError(f"history must be an integer >= 1, got {self.history!r}")
+        if (self.network == "tao_gaussian") != (self.lstm_size > 0):
+            raise ValueError(f"lstm_size must be > 0 exactly for a tao_gaussian network, got {self.lstm_size!r} "
+                             f"for {self.network}")
 
 
 def _dense(layer: dict, x: jax.Array) -> jax.Array:
@@ -81,9 +89,13 @@ def deterministic_action(spec: PeerSpec, params: dict, obs: jax.Array) -> jax.Ar
     x = jnp.asarray(obs, jnp.float32)
     if spec.normalize:
         x = (x - params["obs_mean"]) / jnp.sqrt(params["obs_var"] + NORM_EPS)
+    net = params["actor"]["params"]
+    if spec.network == "tao_gaussian":
+        backbone = networks.Backbone(recurrent=True, feature_sizes=spec.hidden, lstm_size=spec.lstm_size)
+        h = backbone.apply({"params": net["backbone"]}, x.reshape(1, spec.history, -1))[0]
+        return jnp.clip(_dense(net["action_mean"], h), -1.0, 1.0)
     x = x.reshape(-1)
     act = ACTIVATIONS[spec.activation]
-    net = params["actor"]["params"]
     if spec.network == "deterministic_mlp":
         n = len(spec.hidden)
         return jnp.tanh(_dense(net[f"Dense_{n}"], _mlp(net, n, x, act)))
@@ -128,7 +140,7 @@ def load_policies(path: str) -> tuple[PeerSpec, dict, dict]:
     with open(os.path.join(path, "policy.json")) as f:
         meta = json.load(f)
     spec = PeerSpec(**{k.name: tuple(meta[k.name]) if k.name == "hidden" else meta[k.name]
-                       for k in dataclasses.fields(PeerSpec)})
+                       for k in dataclasses.fields(PeerSpec) if k.name in meta})
     with open(os.path.join(path, "params.msgpack"), "rb") as f:
         params = serialization.msgpack_restore(f.read())
     if set(params) != {"actor", "obs_mean", "obs_var"}:
