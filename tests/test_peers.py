@@ -136,3 +136,20 @@ def test_ppo_with_the_tao_encoder_trains_and_its_file_acts_as_its_module(tmp_pat
     normed = small.normalize_obs(ts.obs_rms_state, window)
     mean = small.actor.apply(ts.actor_ts.params, normed[None], method="_mean")[0]
     np.testing.assert_allclose(np.asarray(ours), np.clip(np.asarray(mean), -1, 1), rtol=1e-5, atol=1e-6)
+
+
+SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "results", "policies", "v2_peers")
+
+
+@pytest.mark.skipif(not os.path.isdir(SHIPPED), reason="needs the committed results/ (a git clone, not the sdist)")
+def test_eval_flies_a_shipped_peer_policy_without_rejax(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['rejax'] = None\n"  # `import rejax` now raises ImportError
+            "from jaxnav.cli import evaluate\n"
+            f"sys.exit(evaluate.main(['--episodes', '3', '--env', 'training-v2', '--algos', 'ppo', '--no-reference', "
+            f"'--policies', {os.path.join(SHIPPED, 'ppo-training-v2')!r}, '--out', {str(tmp_path)!r}]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "ppo steps=5242880" in out.stdout and (tmp_path / "eval.json").exists()

@@ -21,7 +21,7 @@ import sys
 
 import jaxnav
 from jaxnav.env import levels, reference, scenarios
-from jaxnav.rl import agents, distributed, evaluation, policies, statistics, training
+from jaxnav.rl import agents, distributed, evaluation, peers, policies, statistics, training
 
 training.use_every_core()  # before any jax computation
 
@@ -71,8 +71,9 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     """name -> policy folder, the name being the algorithm with the settings it was trained with
     where they are not the defaults (`policies.policy_name`: `tao_td3`, `tao_td3 history=1`), or
     for each configuration of a sweep `ALGO LABEL` (e.g. `td3 actor_lr=0.0001`). `root` may be a
-    policy folder, a run folder (root/policy), a sweep's policy folder (with sweep.json) or a
-    folder of those, one per algorithm (root/ALGO or root/ALGO/policy)."""
+    policy folder, a run folder (root/policy), a sweep's policy folder (with sweep.json), a peer
+    run folder (`scripts/peer_agents.py`: one root/policy_STEPS per budget, each named by its
+    steps) or a folder of those, one per algorithm (root/ALGO or root/ALGO/policy)."""
     def policies_in(path) -> dict[str, str]:
         for cand in (path, os.path.join(path, "policy")):
             if os.path.exists(os.path.join(cand, "policy.json")):
@@ -82,7 +83,13 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
                 with open(os.path.join(cand, "sweep.json")) as f:
                     sweep = json.load(f)
                 return {f"{sweep['algorithm']} {c['label']}": os.path.join(cand, c["label"]) for c in sweep["configs"]}
-        return {}
+        budgets = sorted((d for d in os.listdir(path) if d.startswith("policy_") and peers.is_peer_folder(
+            os.path.join(path, d))), key=lambda d: int(d.split("_", 1)[1])) if os.path.isdir(path) else []
+        out = {}
+        for d in budgets:
+            with open(os.path.join(path, d, "policy.json")) as f:
+                out[policies.policy_name(json.load(f))] = os.path.join(path, d)
+        return out
 
     single = policies_in(root)
     if single:
@@ -100,9 +107,10 @@ def check_request(env_names: list[str], algos: list[str], roots: str | list[str]
     for name in env_names:
         if scenarios.split_name(name)[0] != "all":
             scenarios.full_name(name)  # raises on an unknown scenario
-    unknown = [a for a in algos if a not in agents.ALGORITHMS]
+    allowed = agents.ALGORITHMS + peers.ALGORITHMS
+    unknown = [a for a in algos if a not in allowed]
     if unknown:
-        raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(agents.ALGORITHMS)}")
+        raise ValueError(f"unknown algorithm(s) {unknown}; allowed: {', '.join(allowed)}")
     found = {}
     for root in [roots] if isinstance(roots, str) else roots:
         if not os.path.isdir(root):
@@ -147,7 +155,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="level files (scripts/save_levels.py): evaluate on their maps, each file's scenario, "
                         "instead of --env; step noise still from --seed")
     p.add_argument("--algos", nargs="+", default=list(agents.PAPER_ALGORITHMS),
-                   help=f"algorithms to evaluate (allowed: {', '.join(agents.ALGORITHMS)})")
+                   help=f"algorithms to evaluate (allowed: {', '.join(agents.ALGORITHMS)}; and agents of "
+                        f"another library, from their peer policy folders: {', '.join(peers.ALGORITHMS)})")
     p.add_argument("--policies", nargs="+", default=[DEFAULT_POLICIES], help="policy folder, run folder (of a sweep: "
                    "each configuration, named ALGO LABEL), or folder of them per algorithm; several side by side. A "
                    "policy trained with other settings than the defaults is named by them, e.g. 'tao_td3 history=1'")

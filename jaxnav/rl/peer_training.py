@@ -39,8 +39,8 @@ AGENTS = {
     "ppo": ("PPO", "gaussian_mlp", None),
     "ppo_window": ("PPO", "gaussian_mlp", "history"),
     "ppo_tao": ("PPO", "tao_gaussian", "history"),
-    "sac": ("SAC", "squashed_gaussian_mlp", None),
-    "td3": ("TD3", "deterministic_mlp", None),
+    "rejax_sac": ("SAC", "squashed_gaussian_mlp", None),  # named apart from jaxnav's own sac and td3
+    "rejax_td3": ("TD3", "deterministic_mlp", None),
 }
 
 # The settings that differ from rejax 0.1.3's defaults, and why (every other setting is rejax's
@@ -71,8 +71,8 @@ TAO_BACKBONE = {"feature_sizes": (128, 64), "lstm_size": 64}
 PPO_TAO_SETTINGS = {**PPO_SETTINGS,  # PPO's settings; only the networks differ (the agent's point)
                     "agent_kwargs": {"hidden_layer_sizes": TAO_BACKBONE["feature_sizes"], "activation": "leaky_relu",
                                      "lstm_size": TAO_BACKBONE["lstm_size"]}}
-SETTINGS = {"ppo": PPO_SETTINGS, "ppo_window": PPO_SETTINGS, "ppo_tao": PPO_TAO_SETTINGS, "sac": SAC_SETTINGS,
-            "td3": TD3_SETTINGS}
+SETTINGS = {"ppo": PPO_SETTINGS, "ppo_window": PPO_SETTINGS, "ppo_tao": PPO_TAO_SETTINGS, "rejax_sac": SAC_SETTINGS,
+            "rejax_td3": TD3_SETTINGS}
 
 
 def _gaussian_log_prob(mean, log_std, action):

@@ -38,6 +38,9 @@ from flax import serialization
 from jaxnav.rl import networks, tao
 
 FORMAT = "jaxnav-peer-policy/1"
+# The peer agents `jaxnav.rl.peer_training` trains (rejax's), by their names in reports; none is
+# among eval.py's defaults.
+ALGORITHMS = ("ppo", "ppo_window", "ppo_tao", "rejax_sac", "rejax_td3")
 NETWORKS = ("gaussian_mlp", "squashed_gaussian_mlp", "deterministic_mlp", "tao_gaussian")
 ACTIVATIONS = {"swish": jax.nn.swish, "relu": jax.nn.relu, "tanh": jnp.tanh, "gelu": jax.nn.gelu,
                "leaky_relu": jax.nn.leaky_relu}

@@ -5,6 +5,9 @@ called in reports, which world it comes from and on which scenarios it is evalua
     hp, stacked, meta = load_policies(path)                      # stacked: a leading seed axis (S, ...)
     policy_name(meta)                                            # 'tao_td3', 'tao_td3 history=1'
     policy = policy_fn(hp, jax.tree.map(lambda x: x[0], stacked))  # seed 0, as episode loops act
+
+`load_policies` also reads a peer policy folder (an agent of another library, `jaxnav.rl.peers`):
+its `hp` is then a `peers.PeerSpec`, and `policy_fn` and the episode loops take either.
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ import jax.numpy as jnp
 from flax import serialization
 
 from jaxnav.env import scenarios
-from jaxnav.rl import agents, tao
+from jaxnav.rl import agents, peers, tao
 
 
 def policy_params(params: dict, hp: agents.HParams) -> dict:
@@ -49,8 +52,11 @@ def _recorded_settings(meta: dict) -> dict:
     return {k: v for k, v in {**(meta.get("hparams") or {}), **(meta.get("hp") or {})}.items() if k != "algorithm"}
 
 
-def load_policies(path: str) -> tuple[agents.HParams, dict, dict]:
-    """-> (hp, stacked params with a leading seed axis, the policy.json contents)."""
+def load_policies(path: str) -> tuple[agents.HParams | peers.PeerSpec, dict, dict]:
+    """-> (hp, stacked params with a leading seed axis, the policy.json contents); for a peer
+    policy folder (`peers.is_peer_folder`) hp is its `peers.PeerSpec`."""
+    if peers.is_peer_folder(path):
+        return peers.load_policies(path)
     meta_path = os.path.join(path, "policy.json")
     params_path = os.path.join(path, "params.msgpack")
     if not (os.path.exists(meta_path) and os.path.exists(params_path)):
@@ -78,7 +84,13 @@ def policy_name(meta: dict) -> str:
     algorithm, followed by the settings it was trained with (`hp`, and every recorded setting,
     `hparams`, where the file has them) where they differ from today's defaults,
     e.g. `tao_td3 history=1` or `td3 backbone=separate` (tuples joined by `-`:
-    `feature_sizes=16-16`). Its first word is always the algorithm (`algorithm_of`)."""
+    `feature_sizes=16-16`). Its first word is always the algorithm (`algorithm_of`). A peer policy
+    is named by its algorithm, its training scenario where that is not `training`, and its
+    environment steps per seed: `ppo steps=5242880`, `ppo env=dynamic-v2 steps=20971520`."""
+    if meta.get("format") == peers.FORMAT:
+        env = meta.get("env", "training")
+        where = [] if scenarios.split_name(env)[0] == "training" else [f"env={env}"]
+        return " ".join([meta["algorithm"], *where, *([f"steps={meta['env_steps']}"] if "env_steps" in meta else [])])
     default = agents.HParams()
     as_set = lambda v: tuple(v) if isinstance(v, list) else v
     changed = {k: v for k, v in _recorded_settings(meta).items() if as_set(v) != getattr(default, k, object())}
@@ -112,6 +124,8 @@ def scenarios_for(names: list[str], meta: dict) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-def policy_fn(hp: agents.HParams, params: dict) -> tao.WindowPolicy:
-    """The deterministic policy of one seed's params, as episode loops run it."""
+def policy_fn(hp: agents.HParams | peers.PeerSpec, params: dict) -> tao.WindowPolicy:
+    """The deterministic policy of one seed's params, as episode loops run it (a peer's too)."""
+    if isinstance(hp, peers.PeerSpec):
+        return peers.policy_fn(hp, params)
     return agents.window_policy(params, False, hp)

@@ -25,7 +25,7 @@ import numpy as np
 from jaxnav.env import level_plans, reference
 from jaxnav.env.levels import Level, num_levels
 from jaxnav.env.navenv import EnvParams, NavEnv
-from jaxnav.rl import agents, distributed, tao
+from jaxnav.rl import agents, distributed, peers, tao
 from jaxnav.rl.policies import policy_fn
 from jaxnav.rl.training import Episode, on_each_device, run_episode, seed_sharding
 
@@ -146,9 +146,10 @@ def _stream_slots(env, params, keys, starts, slots: int, memory, act, remember) 
     return _outcomes(*(out[k][:E] for k in ("goal", "collision", "length", "path_length", "ret")))
 
 
-def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, keys: jax.Array,
+def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams | peers.PeerSpec, stacked: dict, keys: jax.Array,
              slots: int = 500, devices=None, keep: int | None = None, levels: Level | None = None) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
+    `hp`: the agent's settings, or a peer policy's `peers.PeerSpec` (`policies.load_policies`).
 
     With `levels` (a level set of E levels, `jaxnav.env.levels`), episode i starts from level i
     instead of the reset of key i, and key i drives its steps (dynamic obstacles, sensor noise).
@@ -160,8 +161,9 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
     which bounds memory and keeps every slot busy. The scenario is a traced argument: all five
     share one compiled program per (env sizes, hp, slots, E, keep). `keep` (memory ablation) lets
     the policy see only its last `keep` observations (`tao.forget_past`); None: all of them."""
-    if keep is not None and not 1 <= keep <= hp.replay_history:
-        raise ValueError(f"keep must lie in [1, {hp.replay_history}] for {hp.algorithm}, got {keep!r}")
+    window = hp.history if isinstance(hp, peers.PeerSpec) else hp.replay_history
+    if keep is not None and not 1 <= keep <= window:
+        raise ValueError(f"keep must lie in [1, {window}] for {hp.algorithm}, got {keep!r}")
     if levels is None:
         levels = episode_levels(env, params, keys)
     elif num_levels(levels) != keys.shape[0]:
@@ -173,7 +175,8 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams, stacked: dict, 
     params, keys, levels = distributed.replicate((params, keys, levels), sharding.mesh)
     # Acting (deterministic) reads none of the tunable settings: with them at their defaults, one
     # compiled program serves every configuration of a sweep (hp is a static argument).
-    acting = hp.replace(**{name: getattr(agents.HParams(), name) for name in agents.TUNABLE})
+    acting = hp if isinstance(hp, peers.PeerSpec) else hp.replace(
+        **{name: getattr(agents.HParams(), name) for name in agents.TUNABLE})
     out = _evaluate(stacked, params, keys, levels, env, acting, slots, keep, sharding)
     return {k: np.asarray(v) for k, v in distributed.to_host(out).items()}
 
