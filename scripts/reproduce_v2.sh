@@ -66,3 +66,21 @@ python scripts/plot_learning_curves.py results/runs/v2/tao_td3 results/runs/v2/t
 python scripts/plot_eval.py results/eval/v2/eval.json results/eval/v2_td3_stacked/eval.json results/eval/v2_tao_td3_h1/eval.json --out results/figures/v2/monte_carlo.png
 python scripts/plot_trajectories.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
   --algos tao_td3 td3 td3_stacked --env dynamic-v2 --out results/figures/v2/trajectories_memory_dynamic.png
+
+# The study at convergence (results/peers_plan.md, fixed before any evaluation): agents of rejax
+# (pip install -e '.[peers]'), ten seeds each, in checkpointed chunks; each run resumes when run
+# again. Its run files go to results/runs/v2_peers/, its policies (one per budget of the ladder)
+# to results/policies/v2_peers/.
+peer_run() {  # AGENT ENV
+  out="$RUNS/v2_peers/$1-$2"
+  mkdir -p "$out" "results/runs/v2_peers/$1-$2" "results/policies/v2_peers/$1-$2"
+  python scripts/peer_agents.py --agent "$1" --env "$2" --out "$out" 2>&1 | tee -a "$out/stdout.log"
+  cp "$out/config.json" "$out/curve.csv" "$out/chunks.csv" "results/runs/v2_peers/$1-$2/"
+  sed "s#${RUNS%/}/#RUNS/#g" "$out/stdout.log" > "results/runs/v2_peers/$1-$2/stdout.log"
+  cp -r "$out"/policy_* "results/policies/v2_peers/$1-$2/"
+}
+peer_run ppo training-v2
+python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
+  --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo
+python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2_ppo/eval.json \
+  results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
