@@ -110,7 +110,7 @@ def test_the_tested_lowest_versions_are_the_floors_of_pyproject():
     deps = text[text.index("dependencies = ["):]
     floors = dict(re.findall(r'"([A-Za-z0-9_.-]+)>=([0-9.]+)"', deps[:deps.index("]")]))
     pins = dict(re.findall(r"^([A-Za-z0-9_.-]+)==([0-9.]+)$", open(os.path.join(ROOT, ".ci", "lowest.txt")).read(), re.M))
-    assert len(floors) == 7 and set(floors) <= set(pins), (floors, pins)
+    assert len(floors) == 8 and set(floors) <= set(pins), (floors, pins)
     for name, floor in floors.items():
         assert version(pins[name]) == version(floor), (name, floor, pins[name])
     assert pins["jaxlib"] == pins["jax"]
