@@ -18,17 +18,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import numpy as np
 
-from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
-from jaxnav.rl import training  # noqa: E402
-from jaxnav.rl.experiment import Run, RunConfig  # noqa: E402
+from jaxnav.rl import training
+from jaxnav.rl.experiment import Run, RunConfig
+from jaxnav.timing import median_time
 
 
 def main() -> None:

@@ -10,20 +10,15 @@ that XLA keeps all of it. Medians of `--repeats` runs after compilation.
 from __future__ import annotations
 
 import argparse
-import os
 import resource
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
 
-import jax  # noqa: E402
-
-import jaxnav  # noqa: E402
-from jaxnav.env import worlds  # noqa: E402
-from jaxnav._jaxutil import threefry  # noqa: E402  (the environment's draws)
-from env_throughput import local_rollout  # noqa: E402
-from timing import median_time  # noqa: E402
+import jaxnav
+from jaxnav._jaxutil import threefry  # the environment's draws
+from jaxnav.env import worlds
+from jaxnav.timing import local_rollout, median_time
 
 
 def main() -> None:
@@ -55,9 +50,12 @@ def main() -> None:
         "collision tests": lambda k: jax.vmap(env._collides, in_axes=(0, 0, None))(
             st.prev_pos, st.replace(pos=st.pos + 0.1 * jax.random.uniform(k)), params).sum(),
         "resets: polygons and areas": lambda k: jax.vmap(
-            lambda kk: worlds._areas_shapes(kk, params, env.max_obstacles, env.max_vertices)[2])(jax.random.split(k, B)).sum(),
-        "resets: sample_level": lambda k: jax.vmap(lambda kk: env.sample_level(kk, params).centres)(jax.random.split(k, B)).sum(),
-        "resets of the whole batch": lambda k: jax.vmap(env.reset_env, in_axes=(0, None))(jax.random.split(k, B), params)[0].sum(),
+            lambda kk: worlds._areas_shapes(kk, params, env.max_obstacles, env.max_vertices)[2])(
+            jax.random.split(k, B)).sum(),
+        "resets: sample_level": lambda k: jax.vmap(lambda kk: env.sample_level(kk, params).centres)(
+            jax.random.split(k, B)).sum(),
+        "resets of the whole batch": lambda k: jax.vmap(env.reset_env, in_axes=(0, None))(
+            jax.random.split(k, B), params)[0].sum(),
     }
     print(f"# {args.env} ({env.world}), {B} environments, ms per batch (medians of {args.repeats} x {T})")
     for name, step in [("vmap(step), random actions", env.step), ("vmap(step_env), random actions", env.step_env)]:

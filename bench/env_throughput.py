@@ -37,16 +37,14 @@ if "--devices" in sys.argv:  # host devices must be set before jax starts
     n = sys.argv[sys.argv.index("--devices") + 1]
     os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}"
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-from jax.sharding import Mesh, PartitionSpec  # noqa: E402
-
-import jaxnav  # noqa: E402
-from jaxnav.env import autoreset  # noqa: E402
-from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
+import jaxnav
+from jaxnav.env import autoreset
+from jaxnav.timing import local_rollout, median_time
 
 
 def select_step(env: jaxnav.NavEnv):
@@ -60,28 +58,6 @@ def select_step(env: jaxnav.NavEnv):
         return jax.lax.select(done, obs_re, obs), st, reward, done, info
 
     return step
-
-
-def local_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, env_reset=None):
-    """key, params -> the sum of every observation, reward and done of `steps` steps of n envs
-    (reset by `env_reset`, default `env.reset`)."""
-    env_reset = env.reset if env_reset is None else env_reset
-
-    def rollout(key, params):
-        k0, k1 = jax.random.split(key)
-        _, state = jax.vmap(env_reset, in_axes=(0, None))(jax.random.split(k0, n), params)
-        vstep = jax.vmap(step, in_axes=(0, 0, 0, None))
-
-        def body(carry, k):
-            state, total = carry
-            ka, ks = jax.random.split(k)
-            actions = jax.random.uniform(ka, (n, 2), minval=-1.0, maxval=1.0)
-            obs, state, reward, done = vstep(jax.random.split(ks, n), state, actions, params)[:4]
-            return (state, total + obs.sum() + reward.sum() + done.sum()), None
-
-        return jax.lax.scan(body, (state, jnp.float32(0.0)), jax.random.split(k1, steps))[0][1]
-
-    return rollout
 
 
 def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1, compiler_options=None,
@@ -99,7 +75,8 @@ def make_rollout(env: jaxnav.NavEnv, step, n: int, steps: int, devices: int = 1,
 
 
 def make_resets(env: jaxnav.NavEnv, n: int):
-    return jax.jit(lambda key, params: jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)[0].sum())
+    return jax.jit(
+        lambda key, params: jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)[0].sum())
 
 
 def compare_worlds(args) -> int:
@@ -157,7 +134,8 @@ def compare_pool(args) -> int:
         base = n * args.steps / float(np.median(times["training-v1"]))
         for name in progs:
             sps = n * args.steps / float(np.median(times[name]))
-            print(f"{name:>28} {n:>5} envs: vmap(step) {sps:>10,.0f} steps/s ({sps / base:.2f}x training-v1)", flush=True)
+            print(f"{name:>28} {n:>5} envs: vmap(step) {sps:>10,.0f} steps/s ({sps / base:.2f}x training-v1)",
+                  flush=True)
     return 0
 
 
@@ -212,7 +190,8 @@ def jaxmarl_jaxnav_steps_per_second(n: int, steps: int, repeats: int) -> float:
             state, total = carry
             ka, ks = jax.random.split(k)
             acts = jax.random.uniform(ka, (n, 2), minval=-1.0, maxval=1.0)
-            obs, state, rew, dones, _ = jax.vmap(env.step)(jax.random.split(ks, n), state, {a: acts for a in env.agents})
+            obs, state, rew, dones, _ = jax.vmap(env.step)(jax.random.split(ks, n), state,
+                                                           {a: acts for a in env.agents})
             kept = sum(obs[a].sum() + rew[a].sum() for a in env.agents) + dones["__all__"].sum()
             return (state, total + kept), None
 
@@ -228,13 +207,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100, help="steps per timed scan")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="training only, 64 and 1024 envs")
-    parser.add_argument("--vs-jaxnav", action="store_true", help="also time JaxMARL's JaxNav (pip install -e '.[bench]')")
+    parser.add_argument("--vs-jaxnav", action="store_true",
+                        help="also time JaxMARL's JaxNav (pip install -e '.[bench]')")
     parser.add_argument("--chunks", action="store_true", help="time auto-reset chunk fractions at 1024 envs, training")
     parser.add_argument("--devices", type=int, default=1, help="also time the batch split over this many host devices")
-    parser.add_argument("--vector-width", type=int, default=0, help="also time vmap(step) compiled for this vector width "
+    parser.add_argument("--vector-width", type=int, default=0,
+                        help="also time vmap(step) compiled for this vector width "
                         "in bits (CPU: xla_cpu_prefer_vector_width; 512 on AVX-512 CPUs)")
     parser.add_argument("--worlds", nargs="+", default=None, help="only compare vmap(step) and resets on `training` "
-                        "of these world versions at --envs (default 1024), timed in turns, with each one's ratio to the first")
+                        "of these world versions at --envs (default 1024), timed in turns, "
+                        "with each one's ratio to the first")
     parser.add_argument("--pool", type=int, default=0, help="only compare vmap(step) on training-v2 resetting from a "
                         "pool of this many levels with training-v1 and plain training-v2 at --envs (default 1024)")
     args = parser.parse_args()
@@ -248,13 +230,16 @@ def main() -> None:
     env = jaxnav.NavEnv()
     print(f"# jax {jax.__version__} on {jax.devices()[0].device_kind}, {os.cpu_count()} cpus, "
           f"{platform.processor() or platform.machine()}; world {env.world}")
-    print(f"# medians of {args.repeats} runs of {args.steps} steps after compilation; observation, reward and done kept")
+    print(f"# medians of {args.repeats} runs of {args.steps} steps after compilation; "
+          "observation, reward and done kept")
     if args.chunks:
         n, params = 1024, jaxnav.make("training")[1]
         for frac in [1 / 8, 1 / 16, 1 / 32, 1 / 64, 1 / 128]:
             autoreset.CHUNK_FRACTION = frac  # read when the step is traced; a fresh rollout retraces
-            t = median_time(make_rollout(env, env.step, n, args.steps), jax.random.PRNGKey(0), params, repeats=args.repeats)
-            print(f"chunk 1/{round(1 / frac):<4} ({max(1, round(n * frac)):>3} resets per iteration): {n * args.steps / t:>10,.0f} steps/s", flush=True)
+            t = median_time(make_rollout(env, env.step, n, args.steps), jax.random.PRNGKey(0), params,
+                            repeats=args.repeats)
+            print(f"chunk 1/{round(1 / frac):<4} ({max(1, round(n * frac)):>3} resets per iteration): "
+                  f"{n * args.steps / t:>10,.0f} steps/s", flush=True)
         return
     ways = {"vmap(step)": env.step, "select": select_step(env), "step_env": env.step_env}
     head = f"{'scenario':>9} {'envs':>5} " + " ".join(f"{w + '/s':>13}" for w in ways) + f" {'resets/s':>10}"
@@ -268,7 +253,8 @@ def main() -> None:
     for n in args.envs:
         progs = {w: make_rollout(env, step, n, args.steps) for w, step in ways.items()}
         resets = make_resets(env, n)
-        spread = make_rollout(env, env.step, n, args.steps, args.devices) if args.devices > 1 and n % args.devices == 0 else None
+        spread = (make_rollout(env, env.step, n, args.steps, args.devices)
+                  if args.devices > 1 and n % args.devices == 0 else None)
         widened = make_rollout(env, env.step, n, args.steps, compiler_options=wide) if wide else None
         for name in args.scenarios:
             params = jaxnav.make(name)[1]

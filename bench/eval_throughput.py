@@ -15,17 +15,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
+import numpy as np
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-import jaxnav  # noqa: E402
-from jaxnav.rl import agents, policies, rollouts, training  # noqa: E402
-from timing import median_time  # noqa: E402
-from jaxnav.cli.evaluate import DEFAULT_POLICIES  # noqa: E402
+import jaxnav
+from jaxnav.cli.evaluate import DEFAULT_POLICIES
+from jaxnav.rl import agents, policies, rollouts, training
+from jaxnav.timing import median_time
 
 training.use_every_core()  # as eval.py
 

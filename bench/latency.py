@@ -13,16 +13,13 @@ bfloat16 / float32 speed-up. The paper reports ≈0.3 ms for TD3 and SAC and ≈
 """
 import argparse
 import os
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from jaxnav.rl import agents, networks, policies, tao  # noqa: E402
+from jaxnav.rl import agents, networks, policies, tao
 
 
 def action_latency(hp: agents.HParams, params: dict, batch: int, repeats: int = 200, stepwise: bool = True) -> float:

@@ -34,15 +34,17 @@ def _port() -> int:
 def measure(args, processes: int, cores: list[str], devices: int) -> float:
     """Seed-episodes per second of one run."""
     out = tempfile.mkdtemp(prefix="jaxnav-bench-")
-    base = [sys.executable, "train.py", "--algo", args.algo, "--seeds", str(args.seeds), "--episodes", str(args.episodes),
-            "--eval-every", str(args.eval_every), "--eval-episodes", str(args.eval_episodes), "--out", os.path.join(out, "run")]
+    base = [sys.executable, "train.py", "--algo", args.algo, "--seeds", str(args.seeds),
+            "--episodes", str(args.episodes), "--eval-every", str(args.eval_every),
+            "--eval-episodes", str(args.eval_episodes), "--out", os.path.join(out, "run")]
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", PYTHONUNBUFFERED="1")
     port, procs = _port(), []
     for i in range(processes):
         flags = [] if processes == 1 else ["--coordinator", f"127.0.0.1:{port}", "--num-processes", str(processes),
                                            "--process-id", str(i)]
         procs.append(subprocess.Popen(["taskset", "-c", cores[i], *base, *flags], cwd=ROOT, env=env, text=True,
-                                      stdout=subprocess.PIPE if i == 0 else subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                                      stdout=subprocess.PIPE if i == 0 else subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))
     stamps = []
     for line in procs[0].stdout:
         m = LINE.match(line)

@@ -17,17 +17,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+import jax
+import jax.numpy as jnp
 
-from jaxnav.rl import agents  # noqa: E402
-from jaxnav.rl.agents import common  # noqa: E402
-from timing import per_call_time  # noqa: E402
+from jaxnav.rl import agents
+from jaxnav.rl.agents import common
+from jaxnav.timing import per_call_time
 
 
 def main() -> None:
@@ -40,7 +38,8 @@ def main() -> None:
     S, B = args.seeds, 64
 
     def timed(fn, *inputs):  # fn(*inputs, eps) under vmap over seeds; ms per call
-        vmapped = lambda *a: jax.vmap(fn, in_axes=(0,) * len(inputs) + (None,))(*a[:-1], 1e-3 * jax.random.uniform(a[-1]))
+        vmapped = lambda *a: jax.vmap(fn, in_axes=(0,) * len(inputs) + (None,))(
+            *a[:-1], 1e-3 * jax.random.uniform(a[-1]))
         return per_call_time(vmapped, *inputs, calls=args.calls, repeats=args.repeats) * 1e3
 
     # --- twin Q heads: gradients of the twin regression loss with respect to both heads
@@ -101,7 +100,8 @@ def main() -> None:
             a.append(today())
             b.append(new())
         print(f"{what}: {today_name} " + " / ".join(f"{x:.2f}" for x in a) + f"; {new_name} "
-              + " / ".join(f"{x:.2f}" for x in b) + f"  (new / today, medians: {sorted(b)[len(b) // 2] / sorted(a)[len(a) // 2]:.2f}x)",
+              + " / ".join(f"{x:.2f}" for x in b)
+              + f"  (new / today, medians: {sorted(b)[len(b) // 2] / sorted(a)[len(a) // 2]:.2f}x)",
               flush=True)
 
 

@@ -21,18 +21,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+import jax
 
-import jaxnav  # noqa: E402
-from jaxnav.rl import agents, networks, replay, tao, training  # noqa: E402
-from jaxnav.rl.agents import common, sac, td3  # noqa: E402
-from timing import median_time, per_call_time  # noqa: E402
+import jaxnav
+from jaxnav.rl import agents, networks, replay, tao, training
+from jaxnav.rl.agents import common, sac, td3
+from jaxnav.timing import median_time, per_call_time
 
 
 def main() -> None:
@@ -56,7 +53,8 @@ def main() -> None:
     algo = sac if hp.is_sac else td3
 
     def nudged(b, k):  # new windows every call, so that nothing is loop-invariant
-        return {**b, "obs": b["obs"] + 1e-3 * jax.random.uniform(k), "next_obs": b["next_obs"] + 1e-3 * jax.random.uniform(k)}
+        return {**b, "obs": b["obs"] + 1e-3 * jax.random.uniform(k),
+                "next_obs": b["next_obs"] + 1e-3 * jax.random.uniform(k)}
 
     features = lambda p, obs: common.critic_features(p["critic"], obs, hp)
     parts = {

@@ -20,17 +20,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import jaxnav  # noqa: E402
-from timing import median_time  # noqa: E402  (bench/ is on sys.path when run as a script)
-from jaxnav.rl import agents, networks, replay, training  # noqa: E402
+import jaxnav
+from jaxnav.rl import agents, networks, replay, training
+from jaxnav.timing import median_time
 
 # As train.py: one host device per core, seeds sharded over them. Compare with one device by
 # running with XLA_FLAGS=--xla_force_host_platform_device_count=1.
@@ -95,7 +92,8 @@ def main() -> None:
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s (one device); {args.seeds} seeds over "
           f"{sharding.mesh.size} device(s)")
-    print(f"{'algo':>8} {'precision':>12} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} {'projected min':>14} "
+    print(f"{'algo':>8} {'precision':>12} {'rollout s/ep':>13} {'update s/ep':>12} {'steps/ep':>9} "
+          f"{'projected min':>14} "
           f"{'update GFLOP/s':>15} {'% of peak':>9}")
     times, per_world = {}, {}
     for algo, precision in [(a, p) for a in args.algos for p in args.precisions]:
@@ -104,7 +102,8 @@ def main() -> None:
         for world in worlds:
             env, params = envs[world]
             tr = training.make_train(hp, env, params)
-            ts = jax.jit(jax.vmap(tr.init))(jax.device_put(jax.random.split(jax.random.PRNGKey(0), args.seeds), sharding))
+            ts = jax.jit(jax.vmap(tr.init))(
+                jax.device_put(jax.random.split(jax.random.PRNGKey(0), args.seeds), sharding))
             chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), static_argnums=1)
             ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
             keys = jax.device_put(jax.random.split(jax.random.PRNGKey(1), args.seeds), sharding)
@@ -132,7 +131,8 @@ def main() -> None:
             print(f"{algo:>8} {label:>12} {t_roll:>13.3f} {t_upd:>12.3f} {steps:>9.0f} {projected:>14.1f} "
                   f"{flops / t_upd / 1e9:>15.1f} {100 * flops / t_upd / peak:>8.1f}%", flush=True)
     for w in worlds[1:]:
-        print(f"training-{w} / training-{worlds[0]} throughput (episode: rollout + updates; rollout per step): " + "; ".join(
+        print(f"training-{w} / training-{worlds[0]} throughput "
+              "(episode: rollout + updates; rollout per step): " + "; ".join(
             f"{a} {p} " + " ".join(f"{f / b:.2f}x" for f, b in zip(per_world[a, p, worlds[0]], per_world[a, p, w]))
             for a in args.algos for p in args.precisions))
     mem = replay.replay_nbytes(n_seeds=10)

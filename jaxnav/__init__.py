@@ -11,8 +11,21 @@ every scenario of every world version with gymnax as `JaxNav-<scenario>-v<N>`, s
 import takes seconds (seaborn, pandas) and starts JAX's backend, which would pin `train.py` to
 one CPU device before it asks XLA for one device per core."""
 from jaxnav._version import __version__
-from jaxnav.env import (SCENARIOS, VERSIONS, EnvParams, EnvState, Level, NavEnv, full_name, make, registered_envs,
-                        scenario_names, scenario_params, stack_params, worlds)
+from jaxnav.env import (
+                        SCENARIOS,
+                        VERSIONS,
+                        EnvParams,
+                        EnvState,
+                        Level,
+                        NavEnv,
+                        full_name,
+                        make,
+                        registered_envs,
+                        scenario_names,
+                        scenario_params,
+                        stack_params,
+                        worlds,
+)
 
 __all__ = ["EnvParams", "EnvState", "Level", "NavEnv", "SCENARIOS", "VERSIONS", "__version__", "full_name", "make",
            "registered_envs", "scenario_names", "scenario_params", "stack_params", "worlds"]

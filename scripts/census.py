@@ -26,13 +26,11 @@ import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
+import numpy as np
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-import jaxnav  # noqa: E402
-from jaxnav.rl import agents, census, policies, rollouts, training  # noqa: E402
+import jaxnav
+from jaxnav.rl import agents, census, policies, rollouts, training
 
 COLUMNS = ("goal",) + census.COLLISION_CLASSES + census.TIMEOUT_CLASSES
 
@@ -55,7 +53,8 @@ def record(env, env_params, hp, policy_params, keys, batch: int) -> census.Recor
         n = chunk.shape[0]
         if n < B:
             chunk = np.concatenate([chunk, np.repeat(chunk[-1:], B - n, axis=0)])
-        rec = _record(policy_params, env_params, jax.device_put(chunk, sharding), env, hp, int(env_params.max_steps_in_episode))
+        rec = _record(policy_params, env_params, jax.device_put(chunk, sharding), env, hp,
+                      int(env_params.max_steps_in_episode))
         parts.append(jax.tree.map(lambda x: np.asarray(x)[:n], jax.device_get(rec)))
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
 
@@ -80,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy-seed", type=int, default=0, help="which training seed of each policy folder")
     p.add_argument("--history", type=int, default=20, help="observations before a collision that are classed")
     p.add_argument("--radius", type=float, default=0.5, help="revisit radius, m")
-    p.add_argument("--gap", type=int, default=20, help="a revisit is of a position held at least this many steps before")
+    p.add_argument("--gap", type=int, default=20,
+                   help="a revisit is of a position held at least this many steps before")
     p.add_argument("--count", type=int, default=3, help="separate returns that make a timeout looping")
     p.add_argument("--loop-rule", choices=("anchor", "union"), default="anchor", help="see census.classify")
     p.add_argument("--batch", type=int, default=500, help="episodes per compiled call")
@@ -106,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     keys = np.asarray(rollouts.episode_keys(args.seed, args.episodes))
-    settings = {k: getattr(args, k) for k in ("episodes", "seed", "policy_seed", "history", "radius", "gap", "count", "loop_rule")}
+    settings = {k: getattr(args, k)
+                for k in ("episodes", "seed", "policy_seed", "history", "radius", "gap", "count", "loop_rule")}
     report = {**settings, "policies": found, "results": {}}
     rows = []
     for algo, (hp, one, meta, targets) in loaded.items():

@@ -6,8 +6,9 @@ For each run: the goal, collision and timeout rates of the last `--last` evaluat
 episode `--upto` (30 maps each, every seed), mean across seeds ± the 95% interval of the per-seed
 means; then B − A with a Welch 95% interval. With `--blocks`, the same for every block of `--last`
 consecutive evaluations up to `--upto`, in one table (the learning curves side by side). An
-evaluation's maps depend only on its episode number, so both runs meet the same maps. Used to show that a setting that should not change
-learning (e.g. `--precision bfloat16`) does not, by a criterion fixed before the run.
+evaluation's maps depend only on its episode number, so both runs meet the same maps. Used to show
+that a setting that should not change learning (e.g. `--precision bfloat16`) does not, by a
+criterion fixed before the run.
 
 Two Monte Carlo evaluations (eval.py's eval.json, `FILE:ALGO` where the file holds several
 algorithms) the same way, scenario by scenario, from their per-seed rates:
@@ -31,16 +32,12 @@ import argparse
 import json
 import math
 import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from jaxnav.rl.statistics import across_seeds  # noqa: E402
-from jaxnav.env.scenarios import full_name  # noqa: E402
-from report_tables import END_METRICS, last_evaluations, run_rows  # noqa: E402
+from jaxnav.env.scenarios import full_name
+from jaxnav.rl.reporting import END_METRICS, last_evaluations, run_rows
+from jaxnav.rl.statistics import across_seeds
 
 
 def per_seed(run: str, rows: list[dict], upto: int, last: int) -> tuple[dict, tuple[int, int]]:
@@ -90,10 +87,12 @@ def compare_monte_carlo(spec_a: str, *specs_b: str) -> None:
     for spec, (rb, _, _) in zip(specs_b, others):
         for key in ("episodes", "seed"):
             if ra[key] != rb[key]:
-                raise SystemExit(f"the evaluations differ: {key} {ra[key]} against {rb[key]} ({spec}; not the same episodes)")
+                raise SystemExit(f"the evaluations differ: {key} {ra[key]} against {rb[key]} "
+                                 f"({spec}; not the same episodes)")
     scenarios = [env for env in a if all(env in b for _, _, b in others)]
     if not scenarios:
-        raise SystemExit(f"no scenario in common: {', '.join(a)} against " + "; ".join(', '.join(b) for _, _, b in others))
+        raise SystemExit(f"no scenario in common: {', '.join(a)} against "
+                         + "; ".join(', '.join(b) for _, _, b in others))
     print(f"Monte Carlo, {ra['episodes']} episodes per scenario (evaluation seed {ra['seed']}), "
           "mean across seeds ± 95% interval")
     if len(others) == 1:
@@ -119,7 +118,8 @@ def compare_monte_carlo(spec_a: str, *specs_b: str) -> None:
                 print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | {sb['mean']:.3f} ± "
                       f"{sb['ci95']:.3f} (n={sb['n']}) | {cells[0]} |")
             else:
-                print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | " + " | ".join(cells) + " |")
+                print(f"| {env} | {m} | {sa['mean']:.3f} ± {sa['ci95']:.3f} (n={sa['n']}) | "
+                      + " | ".join(cells) + " |")
 
 
 def _names(specs: tuple[str, ...], algos: list[str]) -> list[str]:

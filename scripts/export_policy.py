@@ -8,11 +8,8 @@ records how many episodes the policies were trained for.
 import argparse
 import json
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from jaxnav.rl.experiment import Run, RunConfig, export_policy, load_checkpoint  # noqa: E402
+from jaxnav.rl.experiment import Run, RunConfig, export_policy, load_checkpoint
 
 
 def main() -> None:

@@ -23,13 +23,11 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-import jaxnav  # noqa: E402
-from jaxnav.rl import policies, rollouts, statistics, training  # noqa: E402
-from jaxnav.cli.evaluate import DEFAULT_POLICIES  # noqa: E402
+import jaxnav
+from jaxnav.cli.evaluate import DEFAULT_POLICIES
+from jaxnav.rl import policies, rollouts, statistics, training
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 
@@ -43,7 +41,8 @@ def print_scenario(name: str, result: dict) -> None:
     if len(kept) > 1:
         full, least = kept[0], kept[-1]
         change = [statistics.across_seeds(np.subtract(result[least][m], result[full][m])) for m in METRICS]
-        print(f"| {name} | {least} − {full}, paired | " + " | ".join(f"{c['mean']:+.3f} ± {c['ci95']:.3f}" for c in change) + " |")
+        print(f"| {name} | {least} − {full}, paired | "
+              + " | ".join(f"{c['mean']:+.3f} ± {c['ci95']:.3f}" for c in change) + " |")
         if "paired" in result:
             won = result["paired"]
             print(f"| {name} | won only with {full} / only with {least} | {won['goal_only_with_full']:.3f} / "

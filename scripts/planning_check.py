@@ -15,22 +15,16 @@ v1 and v2; and the covered fraction (obstacles are v1's, so it moves only with t
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 from types import SimpleNamespace
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.join(ROOT, "scripts"))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import jaxnav  # noqa: E402
-from jaxnav.env import mapstats, planning, worlds  # noqa: E402
-from world_stats import provenance, wilson  # noqa: E402
+import jaxnav
+from jaxnav.env import mapstats, planning, worlds
+from jaxnav.env.mapstats import provenance, wilson
 
 
 def sample(name: str, n: int, seed: int, chunk: int = 2000):

@@ -13,20 +13,19 @@ older files draw as before.
 import argparse
 import json
 import os
-import sys
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
-from jaxnav.rl.policies import algorithm_of  # noqa: E402
+from jaxnav.env.render import ALGO_COLORS as COLORS
+from jaxnav.rl.policies import algorithm_of
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("timeout_rate", "timeout rate"),
-          ("velocity", "velocity on successes (m/s)"), ("time_to_goal", "time to goal (s)"), ("path_length", "path length (m)")]
+          ("velocity", "velocity on successes (m/s)"), ("time_to_goal", "time to goal (s)"),
+          ("path_length", "path length (m)")]
 PLANNING_PANELS = [("spl", "SPL (over solvable episodes)"), ("goal_rate_solvable", "goal rate among solvable episodes")]
 REFERENCE = "reference"
 
@@ -75,7 +74,8 @@ def main() -> None:
                 low = np.array([np.nan if v.get("low") is None else v["low"] for v in s])
                 high = np.array([np.nan if v.get("high") is None else v["high"] for v in s])
                 name = next((r.get("name") for r in refs.values() if r.get("name")), REFERENCE)
-                ax.bar(offset, mean, width, yerr=[np.maximum(mean - low, 0), np.maximum(high - mean, 0)], color="0.8", hatch="//", edgecolor="0.4",
+                ax.bar(offset, mean, width, yerr=[np.maximum(mean - low, 0), np.maximum(high - mean, 0)],
+                       color="0.8", hatch="//", edgecolor="0.4",
                        label=f"{name}; on dynamic-* blind to the moving obstacles", capsize=3)
                 continue
             s = [report["results"][e].get(algo, {}).get("summary", {}).get(metric, {}) for e in envs]

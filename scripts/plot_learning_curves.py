@@ -3,24 +3,23 @@
 each seed's curve over K consecutive evaluations (each one is only 30 maps, so a single seed's
 rate moves in steps of 1/30).
 
-    python scripts/plot_learning_curves.py results/runs/td3 [results/runs/sac ...] --out results/figures/learning_curves.png
+    python scripts/plot_learning_curves.py results/runs/td3 [results/runs/sac ...] \
+        --out results/figures/learning_curves.png
 """
 import argparse
 import csv
 import json
 import os
-import sys
 from collections import defaultdict
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from jaxnav.env.render import ALGO_COLORS as COLORS  # noqa: E402
-from jaxnav.rl.policies import algorithm_of, policy_name  # noqa: E402
+from jaxnav.env.render import ALGO_COLORS as COLORS
+from jaxnav.rl.policies import algorithm_of, policy_name
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 

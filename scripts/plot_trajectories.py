@@ -1,6 +1,7 @@
 """Trajectories of several algorithms on the same maps (paper Fig. 5), and a GIF of one episode.
 
-    python scripts/plot_trajectories.py --policies results/policies/v0 --env static2 --out results/figures/trajectories_static2.png
+    python scripts/plot_trajectories.py --policies results/policies/v0 --env static2 \
+        --out results/figures/trajectories_static2.png
     python scripts/plot_trajectories.py --policies results/policies/v0 --env dynamic --gif results/figures/episode.gif
     python scripts/plot_trajectories.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
         --algos tao_td3 td3 td3_stacked --env dynamic-v2 --out results/figures/v2/trajectories_memory_dynamic.png
@@ -17,20 +18,19 @@ import argparse
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import jax  # noqa: E402
-import matplotlib  # noqa: E402
+import jax
+import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-import jaxnav  # noqa: E402
-from jaxnav.env import scenarios  # noqa: E402
-from jaxnav.rl import agents, policies, rollouts, tao  # noqa: E402
-from jaxnav.env.render import ALGO_COLORS as COLORS, animate, draw_state  # noqa: E402
-from jaxnav.cli.evaluate import DEFAULT_POLICIES, check_request  # noqa: E402
+import jaxnav
+from jaxnav.cli.evaluate import DEFAULT_POLICIES, check_request
+from jaxnav.env import scenarios
+from jaxnav.env.render import ALGO_COLORS as COLORS
+from jaxnav.env.render import animate, draw_state
+from jaxnav.rl import agents, policies, rollouts, tao
 
 
 def record(env, params, hp, one, key):
@@ -73,7 +73,8 @@ def main() -> None:
     loaded = {a: policies.load_policies(d) for a, d in found.items()}
     worlds_ = {policies.policy_world(meta) for _, _, meta in loaded.values()}
     if len(worlds_) > 1 and scenarios.split_name(args.env)[1] is None:
-        sys.exit(f"error: the policies come from worlds {sorted(worlds_)}; name the scenario's version (--env {args.env}-v1)")
+        sys.exit(f"error: the policies come from worlds {sorted(worlds_)}; "
+                 f"name the scenario's version (--env {args.env}-v1)")
     args.env = policies.scenarios_for([args.env], next(iter(loaded.values()))[2])[0]
     env, params = jaxnav.make(args.env)
     keys = rollouts.episode_keys(args.seed, args.search)
@@ -88,7 +89,8 @@ def main() -> None:
                 score += tao_goal & ~m["goal"][0]
                 # the selection is biased on purpose; say how often each side wins
                 print(f"{args.env}, {args.search} episodes: tao_td3 reaches the goal where {a} does not in "
-                      f"{int(np.sum(tao_goal & ~m['goal'][0]))}, the reverse in {int(np.sum(~tao_goal & m['goal'][0]))}")
+                      f"{int(np.sum(tao_goal & ~m['goal'][0]))}, "
+                      f"the reverse in {int(np.sum(~tao_goal & m['goal'][0]))}")
     if not score.any():  # one algorithm (or no telling case): its longest successes show the most
         first = outcomes[next(iter(outcomes))]
         score = np.where(first["goal"][0], first["length"][0], -1).astype(float)
@@ -102,10 +104,12 @@ def main() -> None:
                 traj = np.array([np.asarray(s.pos) for s in states])
                 if a == next(iter(ones)):
                     draw_state(ax, env, states[0], params, beams=False)
+                # a variant: its algorithm's colour, dashed
                 ax.plot(traj[:, 0], traj[:, 1], color=COLORS.get(policies.algorithm_of(a)), lw=1.8, label=a,
-                        linestyle="-" if a == policies.algorithm_of(a) else "--")  # a variant: its algorithm's colour, dashed
+                        linestyle="-" if a == policies.algorithm_of(a) else "--")
                 labels.append(f"{a}: {outcome}")
-            lines = [", ".join(labels[j:j + 2]) for j in range(0, len(labels), 2)]  # two outcomes a line: a panel's width
+            # two outcomes a line: a panel's width
+            lines = [", ".join(labels[j:j + 2]) for j in range(0, len(labels), 2)]
             ax.set_title("\n".join([f"{args.env}, episode {i}", *lines]), fontsize=9)
         handles, names = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, names, loc="lower center", ncol=len(names), frameon=False)
@@ -117,7 +121,8 @@ def main() -> None:
         a = next(iter(ones))
         hp, one = ones[a]
         states, outcome = record(env, params, hp, one, keys[chosen[0]])
-        frames = animate(args.gif, env, states, params, trajectory_color=COLORS.get(policies.algorithm_of(a)),  # ~120 frames: about 2 MB
+        # ~120 frames: about 2 MB
+        frames = animate(args.gif, env, states, params, trajectory_color=COLORS.get(policies.algorithm_of(a)),
                          title=lambda t: f"{a} on {args.env}: step {t}/{len(states) - 1} ({outcome})")
         print(f"wrote {args.gif} ({frames} frames of {len(states)} steps)")
 

@@ -30,20 +30,17 @@ met again is labelled with its file's folder, e.g. `tao_td3 [separate]`.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import re
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from jaxnav.rl.agents import ALGORITHMS  # noqa: E402
-from jaxnav.rl.policies import algorithm_of  # noqa: E402
-from jaxnav.rl.statistics import METRICS, PLANNING_METRICS, RATES, across_seeds  # noqa: E402
-from jaxnav.env.scenarios import full_name, split_name  # noqa: E402
+from jaxnav.env.scenarios import full_name, split_name
+from jaxnav.rl.agents import ALGORITHMS
+from jaxnav.rl.policies import algorithm_of
+from jaxnav.rl.reporting import last_evaluations, run_rows
+from jaxnav.rl.statistics import METRICS, PLANNING_METRICS, RATES, across_seeds
 
 PAPER_LATENCY = {"tao_td3": "≈ 30 ms (≈ 100× TD3)", "td3": "≈ 0.3 ms", "sac": "≈ 0.3 ms"}
 PAPER_END = {"tao_td3": "≈ 0.92 / ≈ 0.04", "td3": "≈ 0.89 / –", "sac": "≈ 0.89 / –"}
@@ -65,31 +62,11 @@ REFERENCE_NOTE = ("The reference is not a learned policy: it knows the static ma
                   "obstacles. One run, no seeds: Wilson 95% intervals for rates, normal 95% otherwise.")
 
 
-END_METRICS = ("goal_rate", "collision_rate", "timeout_rate")
-
-
-def last_evaluations(rows: list[dict], last: int) -> tuple[list[int], dict]:
-    """A run's metrics rows -> the episodes of its last `last` evaluations, and per metric the
-    (seeds,) means over them."""
-    episodes = sorted({int(r["episode"]) for r in rows})[-last:]
-    seeds = sorted({int(r["seed"]) for r in rows})
-    return episodes, {metric: np.array([np.mean([float(r[metric]) for r in rows
-                                                 if int(r["seed"]) == s and int(r["episode"]) in episodes])
-                                        for s in seeds]) for metric in END_METRICS}
-
-
 def end_of_training(rows: list[dict], last: int) -> dict:
     episodes, per_seed = last_evaluations(rows, last)
     out = {metric: across_seeds(v) for metric, v in per_seed.items()}
     out["episodes"] = (episodes[0], episodes[-1])
     return out
-
-
-def run_rows(run: str) -> tuple[str, list[dict]]:
-    with open(os.path.join(run, "config.json")) as f:
-        algo = json.load(f)["algorithm"]
-    with open(os.path.join(run, "metrics.csv"), newline="") as f:
-        return algo, list(csv.DictReader(f))
 
 
 def paper_end(run: str, algo: str) -> str:
@@ -269,7 +246,8 @@ def main() -> None:
             order = lambda a: ALGORITHMS.index(algorithm_of(a)) if algorithm_of(a) in ALGORITHMS else len(ALGORITHMS)
             for a in sorted(found, key=order):
                 label = a if a not in columns else f"{a} [{os.path.basename(os.path.dirname(os.path.abspath(path)))}]"
-                columns[label] = (algorithm_of(a), {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
+                columns[label] = (algorithm_of(a),
+                                  {e: report["results"][e][a] for e in envs if a in report["results"].get(e, {})},
                                   report.get("latency_ms", {}).get(a))
         print(f"### Monte Carlo: {first['episodes']} episodes per scenario, evaluation seed {first['seed']}\n")
         # The reference and the levels' figures are the same in every file of the same episodes: the first one's.
@@ -281,9 +259,10 @@ def main() -> None:
             for e, p in (report.get("planning") or {}).items():
                 planned.setdefault(e, p)
         ref_label = next((r.get("name") for r in reference.values() if r.get("name")), "reference")
-        has_planning = any(m in res[e]["summary"] for _, res, _ in columns.values() for e in res for m in PLANNING_METRICS)
-        notes = ([SOLVABLE_NOTE] if has_planning or planned else []) + ([REFERENCE_NOTE + " † on a scenario with "
-                                                                         "moving obstacles: blind to them."] if reference else [])
+        has_planning = any(m in res[e]["summary"]
+                           for _, res, _ in columns.values() for e in res for m in PLANNING_METRICS)
+        notes = ([SOLVABLE_NOTE] if has_planning or planned else []) + (
+            [REFERENCE_NOTE + " † on a scenario with moving obstacles: blind to them."] if reference else [])
         if notes:
             print(" ".join(notes) + "\n")
         for metric in METRICS + PLANNING_METRICS:

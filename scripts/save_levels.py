@@ -14,11 +14,9 @@ import argparse
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import jaxnav  # noqa: E402
-from jaxnav.env import levels, scenarios  # noqa: E402
-from jaxnav.rl import rollouts  # noqa: E402
+import jaxnav
+from jaxnav.env import levels, scenarios
+from jaxnav.rl import rollouts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,9 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     env, params = jaxnav.make(name)
     keys = rollouts.episode_keys(args.seed, args.episodes)
     lv = rollouts.episode_levels(env, params, keys)  # the program evaluate runs on these keys
-    command = f"python scripts/save_levels.py --env {name} --episodes {args.episodes} --seed {args.seed} --out {args.out}"
+    command = (f"python scripts/save_levels.py --env {name} --episodes {args.episodes} --seed {args.seed} "
+               f"--out {args.out}")
     levels.save(args.out, lv, levels.meta_for(env, name, seed=args.seed, episodes=args.episodes, command=command))
-    print(f"wrote {args.out}: {args.episodes} levels of {name} (seed {args.seed}), {os.path.getsize(args.out) / 1e6:.2f} MB")
+    print(f"wrote {args.out}: {args.episodes} levels of {name} (seed {args.seed}), "
+          f"{os.path.getsize(args.out) / 1e6:.2f} MB")
     return 0
 
 

@@ -16,10 +16,6 @@ The v1 targets (SPEC §2, issue 11) are checked on `training-v1` and the script 
 from __future__ import annotations
 
 import argparse
-import datetime
-import os
-import platform
-import subprocess
 import sys
 import time
 
@@ -28,35 +24,10 @@ import numpy as np
 
 import jaxnav
 from jaxnav.env import mapstats, scenarios, worlds
+from jaxnav.env.mapstats import provenance, wilson
 
 TARGETS = {"median solidity <=": 0.70, "median deepest pocket >=": 0.8, "share of pockets > 0.5 m >=": 0.60}
 COVER_TOLERANCE = 0.02
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a binomial share k/n (95% for z = 1.96)."""
-    p, z2 = k / n, z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return float(centre - half), float(centre + half)
-
-
-def provenance() -> str:
-    """Date, commit (marked when the code differs from it) and CPU model of this run."""
-    git = lambda *a: subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    if git("status", "--porcelain", "--untracked-files=no", "--", "jaxnav", "scripts"):
-        commit += " with uncommitted changes"
-    cpu = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{datetime.date.today().isoformat()}, commit {commit}, CPU {cpu}"
-
-
 def sample_maps(name: str, num_maps: int, seed: int, **overrides):
     """num_maps reset states of a scenario (keys from `seed`), as NumPy."""
     env, params = jaxnav.make(name, **overrides)
@@ -141,7 +112,8 @@ def main(argv=None) -> int:
             s = stats(name, args.maps, args.seed, args.cell, args.reach_maps)
             reach_s, n_scen = reach_s + s["reach_s"], n_scen + 1
             lo, hi = s["reachable_ci"]
-            lines.append(f"| {s['scenario']} | {s['vertices']} | {s['obstacles']} | {s['solidity']:.2f} | {s['pocket']:.2f} "
+            lines.append(f"| {s['scenario']} | {s['vertices']} | {s['obstacles']} | {s['solidity']:.2f} "
+                         f"| {s['pocket']:.2f} "
                          f"| {s['pocket>0.5']:.0%} | {s['rho']:.2f} | {s['covered']:.3f} ± {s['covered_ci']:.3f} "
                          f"| {s['left_out']:.2%} | {s['reachable']:.1%} [{lo:.1%}, {hi:.1%}] |")
             print(lines[-1], flush=True)

@@ -2,16 +2,13 @@
 sharded over both devices must give exactly the parameters of the same run on one device, and
 its evaluation the same metrics."""
 import os
-import sys
 import tempfile
 
 import jax
 import numpy as np
+from test_training import MACHINERY_ENV, TINY
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_training import MACHINERY_ENV, TINY  # noqa: E402
-
-from jaxnav.rl.experiment import Run, RunConfig, run  # noqa: E402
+from jaxnav.rl.experiment import Run, RunConfig, run
 
 assert jax.local_device_count() == 2, jax.devices()
 config = RunConfig(algorithm="tao_td3", seeds=2, episodes=3, eval_every=3, eval_episodes=2, hp=TINY, env=MACHINERY_ENV)
@@ -21,7 +18,8 @@ with tempfile.TemporaryDirectory() as tmp:
     assert sharded_runner.sharding.mesh.size == 2
     sharded = run(config, os.path.join(tmp, "two"), log=quiet, runner=sharded_runner)
     single = run(config, os.path.join(tmp, "one"), log=quiet, runner=Run(config, devices=jax.local_devices()[:1]))
-jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), sharded.agent.params, single.agent.params)
+jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
+             sharded.agent.params, single.agent.params)
 leaf = jax.tree.leaves(sharded.agent.params)[0]
 assert len(leaf.sharding.device_set) == 2, leaf.sharding
 

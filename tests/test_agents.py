@@ -422,4 +422,5 @@ def test_window_policy_acts_as_the_networks_on_observation_windows(algorithm, ba
     # the stateless act on a window of observations computes the same rows
     window = tao.push_window(tao.init_window(stream[0, 0], hp.history), stream[0, 1])
     act = jax.jit(lambda w: agents.act(one, w, jax.random.PRNGKey(2), False, hp), compiler_options=full)
-    np.testing.assert_allclose(np.asarray(act(window)), np.asarray(got[0][0, 0]), rtol=0, atol=0 if precision == "float32" else 1e-6)
+    np.testing.assert_allclose(np.asarray(act(window)), np.asarray(got[0][0, 0]), rtol=0,
+                               atol=0 if precision == "float32" else 1e-6)

@@ -7,11 +7,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_env import ENV, empty_state
 
 import jaxnav
 from jaxnav.rl import agents, census, policies, rollouts
 from jaxnav.rl.census import Record
-from test_env import ENV, empty_state
 
 M = ENV.max_obstacles
 
@@ -144,7 +144,8 @@ def play(policy, states, params, max_steps):
 
     def run(st):
         obs0 = jax.vmap(lambda s: ENV.get_obs(jax.random.PRNGKey(1), s, params))(st)
-        return jax.vmap(lambda o, s: census.record_from(ENV, params, policy, jax.random.PRNGKey(0), o, s, 20, max_steps))(obs0, st)
+        return jax.vmap(
+            lambda o, s: census.record_from(ENV, params, policy, jax.random.PRNGKey(0), o, s, 20, max_steps))(obs0, st)
 
     return jax.device_get(jax.jit(run)(st))
 
@@ -303,11 +304,13 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     import os
     import shutil
 
-    spec = importlib.util.spec_from_file_location("census_cli", os.path.join(os.path.dirname(__file__), "..", "scripts", "census.py"))
+    spec = importlib.util.spec_from_file_location(
+        "census_cli", os.path.join(os.path.dirname(__file__), "..", "scripts", "census.py"))
     cli = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cli)
     hp = agents.HParams(algorithm="td3")
-    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(
+        jax.random.split(jax.random.PRNGKey(0), 2))
     policies.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3")
     out = tmp_path / "census.json"
     pol = str(tmp_path / "pol")
@@ -326,6 +329,7 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     assert cli.main(["--policies", pol, "--env", "mars"]) == 2
     assert cli.main(["--policies", pol, "--policy-seed", "2"]) == 2
     assert cli.main(["--policies", pol, "--episodes", "0"]) == 2
-    shutil.copytree(tmp_path / "pol" / "td3", tmp_path / "copy" / "td3")  # several folders, as in eval.py: one name twice
+    # several folders, as in eval.py: one name twice
+    shutil.copytree(tmp_path / "pol" / "td3", tmp_path / "copy" / "td3")
     assert cli.main(["--policies", pol, str(tmp_path / "copy"), "--out", str(tmp_path / "not_written.json")]) == 2
     assert not (tmp_path / "not_written.json").exists()

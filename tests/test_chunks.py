@@ -4,9 +4,9 @@ import os
 import jax
 import numpy as np
 import pytest
+from test_training import MACHINERY_ENV, TINY
 
 from jaxnav.rl.experiment import Run, RunConfig, run
-from test_training import MACHINERY_ENV, TINY
 
 
 @pytest.mark.slow

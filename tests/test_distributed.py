@@ -11,9 +11,10 @@ import time
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RUN = ["--algo", "td3", "--seeds", "4", "--episodes", "4", "--eval-every", "1", "--chunk-episodes", "1", "--eval-episodes", "2",
-       "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000",
-       "--env", "training-v1"]  # test_training.MACHINERY_ENV: the machinery is world-independent, v1 compiles faster
+# --env training-v1 as test_training.MACHINERY_ENV: the machinery is world-independent, v1 compiles faster
+RUN = ["--algo", "td3", "--seeds", "4", "--episodes", "4", "--eval-every", "1", "--chunk-episodes", "1",
+       "--eval-episodes", "2", "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16",
+       "--replay-capacity", "2000", "--env", "training-v1"]
 
 
 def _port() -> int:
@@ -87,9 +88,11 @@ def test_two_processes_equal_one_and_a_lost_process_resumes_to_the_same_result(t
                            capture_output=True, text=True, timeout=600)
     assert alone.returncode == 0, alone.stderr[-3000:]
     port = _port()
-    evals = [subprocess.Popen([sys.executable, *flags, "--out", str(tmp_path / "e2"), "--coordinator", f"127.0.0.1:{port}",
+    evals = [subprocess.Popen([sys.executable, *flags, "--out", str(tmp_path / "e2"),
+                               "--coordinator", f"127.0.0.1:{port}",
                                "--num-processes", "2", "--process-id", str(i), "--distributed-timeout", "10"],
-                              cwd=ROOT, env=_env(1), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in range(2)]
+                              cwd=ROOT, env=_env(1), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for i in range(2)]
     assert _wait(evals, 600) == [0, 0]
     assert (tmp_path / "e2" / "eval.csv").read_bytes() == (tmp_path / "e1" / "eval.csv").read_bytes()
 
@@ -99,7 +102,8 @@ def test_setup_mistakes_end_with_a_clear_error_not_a_hang(tmp_path):
     # No process 0: process 1 gives up after the timeout.
     alone = subprocess.run([sys.executable, "train.py", *RUN, "--out", str(tmp_path / "a"), "--coordinator",
                             f"127.0.0.1:{_port()}", "--num-processes", "2", "--process-id", "1",
-                            "--distributed-timeout", "2"], cwd=ROOT, env=_env(1), capture_output=True, text=True, timeout=120)
+                            "--distributed-timeout", "2"], cwd=ROOT, env=_env(1), capture_output=True, text=True,
+                           timeout=120)
     assert alone.returncode == 2 and "cannot reach the coordinator" in alone.stderr
 
     # Process counts that differ between the commands: the odd one out says so, the other stops.
@@ -107,7 +111,8 @@ def test_setup_mistakes_end_with_a_clear_error_not_a_hang(tmp_path):
     procs = _launch(tmp_path / "b", port, n=2, ids=[0], timeout=5)
     time.sleep(1)
     odd = subprocess.run([sys.executable, "train.py", *RUN, "--out", str(tmp_path / "b"), "--coordinator",
-                          f"127.0.0.1:{port}", "--num-processes", "3", "--process-id", "1", "--distributed-timeout", "5"],
+                          f"127.0.0.1:{port}", "--num-processes", "3", "--process-id", "1",
+                          "--distributed-timeout", "5"],
                          cwd=ROOT, env=_env(1), capture_output=True, text=True, timeout=120)
     assert odd.returncode == 2 and "give every process the same --num-processes" in odd.stderr
     assert _wait(procs, 120)[0] != 0
@@ -117,18 +122,19 @@ def test_setup_mistakes_end_with_a_clear_error_not_a_hang(tmp_path):
     procs = _launch(tmp_path / "c", port, n=2, ids=[0], timeout=10)
     other = subprocess.run([sys.executable, "train.py", *RUN, "--seed", "3", "--out", str(tmp_path / "c"),
                             "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", "1",
-                            "--distributed-timeout", "10"], cwd=ROOT, env=_env(1), capture_output=True, text=True, timeout=120)
+                            "--distributed-timeout", "10"], cwd=ROOT, env=_env(1), capture_output=True, text=True,
+                           timeout=120)
     assert other.returncode == 2 and "different run settings" in other.stderr
     assert _wait(procs, 120) == [2] and "different run settings" in open(f"{tmp_path / 'c'}.p0.log").read()
 
     # Bad flags, before anything starts.
     from jaxnav.cli import train
-
     from jaxnav.rl import distributed
 
     for argv, message in ((["--coordinator", "h:1"], "needs all of"),
                           (["--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),
-                          (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"], r"--process-id must be in \[0, 1\]"),
+                          (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"],
+                           r"--process-id must be in \[0, 1\]"),
                           (["--distributed-auto", "--process-id", "0"], "detects the processes itself")):
         with pytest.raises(ValueError, match=message):
             distributed.initialize_from(train.build_parser().parse_args(argv))

@@ -7,11 +7,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference import point_in_polygon_ref, point_segment_distance_ref, polygon_area_ref
 
 import jaxnav
 from jaxnav.env import geometry
 from jaxnav.env.navenv import EnvState, NavEnv
-from reference import point_in_polygon_ref, point_segment_distance_ref, polygon_area_ref
 
 ENV = NavEnv(world="v1")
 
@@ -50,7 +50,8 @@ def test_start_and_goal_are_always_clear(maps):
             for j in np.flatnonzero(st.active[m]):
                 verts = st.centres[m, j] + st.shapes[m, j, : st.num_vertices[m, j]]
                 for p in (st.pos[m], st.goal[m]):
-                    d = min(point_segment_distance_ref(p, verts[k], verts[(k + 1) % len(verts)]) for k in range(len(verts)))
+                    d = min(point_segment_distance_ref(p, verts[k], verts[(k + 1) % len(verts)])
+                            for k in range(len(verts)))
                     assert d >= params.clearance - 1e-4 and not point_in_polygon_ref(p, verts), name
 
 
@@ -136,7 +137,8 @@ def drive(state, params, action, steps):
         obs, st, r, d, info = ENV.step_env(k, st, jnp.asarray(action, jnp.float32), params)
         return st, (r, info["terminated"], info["truncated"], info["goal"], info["collision"], obs)
 
-    return jax.device_get(jax.jit(lambda s: jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(0), steps)))(state)[1])
+    return jax.device_get(
+        jax.jit(lambda s: jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(0), steps)))(state)[1])
 
 
 FULL_AHEAD = [1.0, 0.0]  # v = 0.5 m/s, ω = 0: 0.15 m per step
@@ -272,12 +274,14 @@ def test_stacked_scenario_params_equal_each_scenario_alone():
 
 @pytest.mark.parametrize("overrides, needle", [
     ({"density": 1.5}, "density"), ({"density": 0.0}, "density"), ({"num_static": -1}, "num_static"),
-    ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"), ({"max_steps_in_episode": 0}, "max_steps_in_episode"),
+    ({"num_static": 13}, "max_obstacles"), ({"num_dynamic": 7}, "max_obstacles"),
+    ({"max_steps_in_episode": 0}, "max_steps_in_episode"),
     ({"sensor_noise": -0.1}, "sensor_noise"), ({"max_vertices": 17}, "max_vertices"), ({"max_range": 0.0}, "max_range"),
     ({"radius_min": 0.0}, "radius_min"), ({"radius_max": 0.5}, "radius_max"), ({"area_scale": -1.0}, "area_scale"),
     ({"max_range": float("inf")}, "max_range must be > 0 and finite"), ({"map_size": float("nan")}, "map_size"),
     ({"terminal_reward": float("nan")}, "terminal_reward must be finite"), ({"lam": float("inf")}, "lam"),
-    ({"proximity_threshold": -1.0}, "proximity_threshold"), ({"clearance": 0.1}, r"clearance must be >= uav_radius \(0.2\)"),
+    ({"proximity_threshold": -1.0}, "proximity_threshold"),
+    ({"clearance": 0.1}, r"clearance must be >= uav_radius \(0.2\)"),
     ({"spawn_margin": 0.1}, r"spawn_margin must be in \[uav_radius"),
     ({"irregularity": 0.76}, r"irregularity must be in \[0, 1 - 2/min_vertices\] = \[0, 0.750\]"),  # v1: 8 vertices
     ({"min_vertices": 4}, r"= \[0, 0.500\].*got 0.6"),  # the default irregularity needs 5 vertices
@@ -507,7 +511,8 @@ def _has_avx512() -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _has_avx512(), reason="the 512-bit option is for AVX-512 CPUs (docs/environment.md); this CPU has no AVX-512")
+@pytest.mark.skipif(not _has_avx512(),
+                    reason="the 512-bit option is for AVX-512 CPUs (docs/environment.md); this CPU has no AVX-512")
 @pytest.mark.parametrize("scenario", ["training-v1", "dynamic-v0"])
 def test_512_bit_vectors_leave_every_step_unchanged(scenario):
     # Compiled at LLVM's full optimisation (the suite's level 0 does not vectorise, so it could not

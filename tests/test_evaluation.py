@@ -7,11 +7,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_env import ENV, empty_state
 
 import jaxnav
 from jaxnav.rl import agents, evaluation, policies, rollouts, statistics, tao
 from jaxnav.rl.training import run_episode
-from test_env import ENV, empty_state
 
 ahead = lambda window, key: jnp.array([1.0, 0.0])  # v = 0.5 m/s straight on
 
@@ -35,7 +35,8 @@ def test_identical_keys_give_identical_episodes_across_algorithms():
 
 
 def scripted(state, params, steps=300):
-    fn = jax.jit(lambda s: run_episode(ENV, params, ahead, jax.random.PRNGKey(0), ENV.get_obs(jax.random.PRNGKey(1), s, params), s, 1, steps))
+    fn = jax.jit(lambda s: run_episode(ENV, params, ahead, jax.random.PRNGKey(0),
+                                       ENV.get_obs(jax.random.PRNGKey(1), s, params), s, 1, steps))
     return fn(state)
 
 
@@ -126,7 +127,8 @@ def test_evaluate_with_the_past_cut_off_is_the_policy_on_the_reset_form_of_the_p
     hp = agents.HParams(algorithm="tao_td3", history=4, max_episode_steps=60)
     one = policies.policy_params(agents.init(jax.random.PRNGKey(5), hp).params, hp)
     keys = rollouts.episode_keys(3, 24)
-    run = lambda keep: rollouts.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys, slots=8, keep=keep)
+    run = lambda keep: rollouts.evaluate(env, params, hp, jax.tree.map(lambda x: x[None], one), keys, slots=8,
+                                         keep=keep)
     full, present = run(None), run(1)
     for name, v in run(4).items():  # keeping all H is plain evaluation, bit for bit
         np.testing.assert_array_equal(v, full[name], err_msg=name)
@@ -182,7 +184,8 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
     assert set(res["per_seed"]) == set(statistics.METRICS + statistics.PLANNING_METRICS)
     ref = report["reference"]["dynamic-v0"]
     assert ref["blind_to_dynamic_obstacles"] and not report["reference"]["static1-v0"]["blind_to_dynamic_obstacles"]
-    assert ref["summary"]["goal_rate"]["n"] == 4 and 0 <= ref["summary"]["goal_rate"]["low"] <= ref["summary"]["goal_rate"]["high"] <= 1
+    assert ref["summary"]["goal_rate"]["n"] == 4
+    assert 0 <= ref["summary"]["goal_rate"]["low"] <= ref["summary"]["goal_rate"]["high"] <= 1
     assert report["planning"]["static1-v0"]["solvable_share"]["n"] == 4
     # The library function eval.py runs per scenario, called directly: the same figures.
     direct = evaluation.evaluate_scenario("static1-v0", {"td3": policies.load_policies(str(tmp_path / "pol" / "td3"))},

@@ -23,7 +23,8 @@ def test_random_rollout_writes_a_gif(tmp_path):
 
 @pytest.mark.slow
 def test_levels_and_pool_round_trip(tmp_path):
-    text = run_example("levels_and_pool.py", tmp_path, "--levels", "12", "--envs", "4", "--steps", "40", "--out", "l.npz")
+    text = run_example("levels_and_pool.py", tmp_path, "--levels", "12", "--envs", "4", "--steps", "40",
+                       "--out", "l.npz")
     assert "identical True" in text and "reset from the pool" in text and (tmp_path / "l.npz").exists()
 
 

@@ -3,10 +3,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference import (
+    cast_rays_ref,
+    grazing_margin,
+    point_in_polygon_ref,
+    point_segment_distance_ref,
+    polygon_area_ref,
+    segments_intersect_ref,
+)
 
 from jaxnav.env import geometry
-from reference import (cast_rays_ref, grazing_margin, point_in_polygon_ref, point_segment_distance_ref,
-                       polygon_area_ref, segments_intersect_ref)
 
 cast = jax.jit(geometry.cast_rays)
 R = 7.0
@@ -276,8 +282,10 @@ def test_cast_rays_rings_visits_only_the_first_num_rings_also_batched():
 def test_cast_rays_rings_degenerate_cases():
     ring, nv = SQUARE[None], np.array([4], np.int32)
     for origin in ([3.0, 1.0], [2.0, 0.0], [4.0, 1.0]):  # on an edge or a vertex: 0
-        np.testing.assert_array_equal(cast_rings(jnp.array(origin), jnp.linspace(-np.pi, np.pi, 11), ring, nv, R), np.zeros(11))
-    np.testing.assert_allclose(cast_rings(jnp.array([1.0, -2.0]), jnp.array([np.pi / 4]), ring, nv, R), [np.sqrt(2.0)], atol=1e-6)
+        np.testing.assert_array_equal(cast_rings(jnp.array(origin), jnp.linspace(-np.pi, np.pi, 11), ring, nv, R),
+                                      np.zeros(11))
+    np.testing.assert_allclose(cast_rings(jnp.array([1.0, -2.0]), jnp.array([np.pi / 4]), ring, nv, R),
+                               [np.sqrt(2.0)], atol=1e-6)
     np.testing.assert_allclose(cast_rings(jnp.array([0.0, 1.0]), jnp.array([0.0]), ring, nv, R), [2.0], atol=1e-6)
     padded = np.concatenate([SQUARE, np.repeat(SQUARE[:1], 6, 0)])[None]  # padding repeats vertex 0
     np.testing.assert_array_equal(cast_rings(jnp.zeros(2), jnp.linspace(-1, 1, 9), padded, nv, R),

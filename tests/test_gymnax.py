@@ -29,7 +29,8 @@ def test_every_scenario_of_every_world_is_registered():
     assert isinstance(env.action_space(params), spaces.Box) and env.action_space(params).shape == (2,)
     assert isinstance(env.observation_space(params), spaces.Box) and env.observation_space(params).shape == (23,)
     assert isinstance(env.state_space(params), spaces.Dict)
-    assert env == GymnaxNavEnv("static3-v0", sensor_noise=0.0) and hash(env) == hash(GymnaxNavEnv("static3-v0", sensor_noise=0.0))
+    assert env == GymnaxNavEnv("static3-v0", sensor_noise=0.0)
+    assert hash(env) == hash(GymnaxNavEnv("static3-v0", sensor_noise=0.0))
 
 
 @pytest.mark.slow
@@ -136,4 +137,7 @@ def test_step_equals_gymnax_base_step_which_resets_every_environment():
     got = jax.jit(jax.vmap(genv.step, in_axes=(0, 0, 0, None)))(keys, st, a, params)
     assert jax.tree.structure(got) == jax.tree.structure(want) and int((want[3] | want[4]).sum()) >= n // 4
     for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):  # resets over fewer rows: float rounding
-        np.testing.assert_allclose(g, w, atol=2e-5) if jnp.issubdtype(w.dtype, jnp.floating) else np.testing.assert_array_equal(g, w)
+        if jnp.issubdtype(w.dtype, jnp.floating):
+            np.testing.assert_allclose(g, w, atol=2e-5)
+        else:
+            np.testing.assert_array_equal(g, w)

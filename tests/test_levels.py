@@ -9,8 +9,8 @@ import pytest
 
 import jaxnav
 from jaxnav.env import levels
-from jaxnav.rl import agents, policies, rollouts
 from jaxnav.env.navenv import NavEnv
+from jaxnav.rl import agents, policies, rollouts
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -48,7 +48,8 @@ def test_save_and_load_round_trip(saved):
     got, meta = levels.load(path, env=env, scenario="dynamic")  # a bare name means the file's world
     jax.tree.map(np.testing.assert_array_equal, got, lv)
     assert meta == {"format": levels.FORMAT_VERSION, "world": "v1", "scenario": "dynamic-v1", "seed": 3, "levels": 5,
-                    "env": {"num_beams": 180, "beam_groups": 20, "max_obstacles": 12, "max_vertices": 16, "placement_tries": 16}}
+                    "env": {"num_beams": 180, "beam_groups": 20, "max_obstacles": 12, "max_vertices": 16,
+                            "placement_tries": 16}}
     assert levels.num_levels(levels.take(got, slice(1, 3))) == 2
 
 
@@ -88,13 +89,15 @@ def test_bad_level_files_raise_a_clear_error(saved, tmp_path):
     cases = [
         (str(tmp_path), "is not a file"),
         (str(tmp_path / "missing.npz"), "is not a file"),
-        (bad("shape.npz", lambda a: a.update(shapes=a["shapes"][:, :, :10])), r"field 'shapes' has shape \(5, 12, 10, 2\)"),
+        (bad("shape.npz", lambda a: a.update(shapes=a["shapes"][:, :, :10])),
+         r"field 'shapes' has shape \(5, 12, 10, 2\)"),
         (bad("count.npz", lambda a: a.update(goal=a["goal"][:4])), r"field 'goal' has shape \(4, 2\)"),
         (bad("dtype.npz", lambda a: a.update(active=a["active"].astype(np.int32))), "field 'active' has dtype int32"),
         (bad("field.npz", lambda a: a.pop("velocity")), r"missing field\(s\) \['velocity'\]"),
         (bad("nometa.npz", lambda a: a.pop("meta")), "no 'meta' entry"),
         (bad("format.npz", _meta(lambda m: m.update(format=99))), "level format 99"),
-        (bad("verts.npz", lambda a: a.update(num_vertices=a["num_vertices"] * 0 + 17)), r"num_vertices must lie in \[3, 16\]"),
+        (bad("verts.npz", lambda a: a.update(num_vertices=a["num_vertices"] * 0 + 17)),
+         r"num_vertices must lie in \[3, 16\]"),
     ]
     text = tmp_path / "text.npz"
     text.write_text("not a zip")
@@ -121,11 +124,13 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     """save_levels.py writes the maps of a seeded evaluation; evaluate(levels=...) and eval.py
     --levels on them give that evaluation's numbers, episode for episode."""
     hp = agents.HParams(algorithm="td3")
-    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(jax.random.split(jax.random.PRNGKey(0), 2))
+    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(
+        jax.random.split(jax.random.PRNGKey(0), 2))
     pol = str(tmp_path / "pol" / "td3")
     policies.save_policies(pol, stacked, {}, "td3", {"world": "v1"})
     out = str(tmp_path / "static1-v1.npz")
-    assert _script("scripts/save_levels.py").main(["--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", out]) == 0
+    assert _script("scripts/save_levels.py").main(
+        ["--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", out]) == 0
     env, params = jaxnav.make("static1-v1")
     lv, meta = levels.load(out, env=env, scenario="static1-v1")
     assert meta["seed"] == 4 and meta["levels"] == 5
@@ -141,7 +146,8 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
 
     from jaxnav.cli import evaluate as cli
 
-    assert cli.main(["--policies", pol, "--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", str(tmp_path / "a")]) == 0
+    assert cli.main(["--policies", pol, "--env", "static1-v1", "--episodes", "5", "--seed", "4",
+                     "--out", str(tmp_path / "a")]) == 0
     assert cli.main(["--policies", pol, "--levels", out, "--seed", "4", "--out", str(tmp_path / "b")]) == 0
     a, b = (json.load(open(tmp_path / d / "eval.json")) for d in "ab")
     assert b["levels"] == {"static1-v1": out} and b["episodes"] == 5
@@ -152,7 +158,8 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     assert share(a) == share(b) and share(b)["n"] == 5
     assert a["reference"]["static1-v1"]["summary"] == b["reference"]["static1-v1"]["summary"]
     rows = (tmp_path / "b" / "eval.csv").read_text().splitlines()
-    assert rows[0].endswith("spl,goal_rate_solvable,goal_rate_unsolvable,solvable_share") and rows[-1].startswith("static1-v1,reference,,")
+    assert rows[0].endswith("spl,goal_rate_solvable,goal_rate_unsolvable,solvable_share")
+    assert rows[-1].startswith("static1-v1,reference,,")
     np.testing.assert_allclose(b["results"]["static1-v1"]["td3"]["per_seed"]["goal_rate"], want["goal"].mean(1))
     assert cli.main(["--policies", pol, "--levels", out, "--env", "static2"]) == 2
     assert cli.main(["--policies", pol, "--levels", out, "--episodes", "6"]) == 2

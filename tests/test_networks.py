@@ -156,7 +156,8 @@ LAPACK_QR = {"qr", "geqrf", "geqp3", "householder_product"}
 
 def test_primitive_scan_sees_jax_qr():
     # The check above would catch flax's default recurrent init.
-    names = _primitives(jax.make_jaxpr(lambda k: jax.nn.initializers.orthogonal()(k, (8, 8)))(jax.random.PRNGKey(0)).jaxpr)
+    names = _primitives(
+        jax.make_jaxpr(lambda k: jax.nn.initializers.orthogonal()(k, (8, 8)))(jax.random.PRNGKey(0)).jaxpr)
     assert names & LAPACK_QR
 
 
@@ -220,21 +221,26 @@ def test_lstm_vjp_is_exact_in_float32():
     cell = nn.OptimizedLSTMCell(F)
     split = lambda w: dict(zip("ifgo", jnp.split(w, 4, axis=-1)))
     params = {"params": {**{f"i{g}": {"kernel": k} for g, k in split(wi).items()},
-                         **{f"h{g}": {"kernel": k, "bias": c} for (g, k), c in zip(split(wh).items(), split(b).values())}}}
+                         **{f"h{g}": {"kernel": k, "bias": c}
+                            for (g, k), c in zip(split(wh).items(), split(b).values())}}}
 
     def reference(seq, wi, wh, b):
         p = {"params": {**{f"i{g}": {"kernel": k} for g, k in split(wi).items()},
-                        **{f"h{g}": {"kernel": k, "bias": c} for (g, k), c in zip(split(wh).items(), split(b).values())}}}
+                        **{f"h{g}": {"kernel": k, "bias": c}
+                           for (g, k), c in zip(split(wh).items(), split(b).values())}}}
         carry = (jnp.zeros((B, F)), jnp.zeros((B, F)))
         for t in range(H):
             carry, _ = cell.apply(p, carry, seq[:, t])
         return carry[1]
 
-    assert jax.tree.structure(params) == jax.tree.structure(cell.init(jax.random.PRNGKey(0), (jnp.zeros((B, F)),) * 2, seq[:, 0]))
+    assert jax.tree.structure(params) == jax.tree.structure(
+        cell.init(jax.random.PRNGKey(0), (jnp.zeros((B, F)),) * 2, seq[:, 0]))
     ours = lambda *a: jnp.sum(networks.lstm_final_state(*a, jnp.float32) * probe)
     ref = lambda *a: jnp.sum(reference(*a) * probe)
-    np.testing.assert_allclose(networks.lstm_final_state(seq, wi, wh, b, jnp.float32), reference(seq, wi, wh, b), rtol=1e-5, atol=1e-6)
-    for g, r in zip(jax.grad(ours, argnums=(0, 1, 2, 3))(seq, wi, wh, b), jax.grad(ref, argnums=(0, 1, 2, 3))(seq, wi, wh, b)):
+    np.testing.assert_allclose(networks.lstm_final_state(seq, wi, wh, b, jnp.float32), reference(seq, wi, wh, b),
+                               rtol=1e-5, atol=1e-6)
+    for g, r in zip(jax.grad(ours, argnums=(0, 1, 2, 3))(seq, wi, wh, b),
+                    jax.grad(ref, argnums=(0, 1, 2, 3))(seq, wi, wh, b)):
         np.testing.assert_allclose(g, r, rtol=1e-4, atol=1e-6)
 
 

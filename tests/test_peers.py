@@ -106,7 +106,8 @@ def test_a_window_policy_reads_the_whole_window_and_a_plain_one_the_last_row(tmp
     params = {"actor": actor, "obs_mean": jnp.full((3, 4), 0.5), "obs_var": jnp.full((3, 4), 4.0)}
     window = jax.random.uniform(key, (3, 4))
     x = ((window - 0.5) / jnp.sqrt(4.0 + 1e-8)).reshape(-1)
-    want = jnp.clip(jax.nn.swish(x @ actor["params"]["features"]["Dense_0"]["kernel"]) @ actor["params"]["action_mean"]["kernel"], -1, 1)
+    want = jnp.clip(jax.nn.swish(x @ actor["params"]["features"]["Dense_0"]["kernel"])
+                    @ actor["params"]["action_mean"]["kernel"], -1, 1)
     np.testing.assert_allclose(peers.policy_fn(spec, params).act(window, key), want, rtol=1e-6)
     peers.save_policies(str(tmp_path), spec, jax.tree.map(lambda x: x[None], params))
     spec2, stacked, _ = peers.load_policies(str(tmp_path))

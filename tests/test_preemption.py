@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["--algo", "td3", "--seeds", "2", "--episodes", "8", "--eval-every", "2", "--chunk-episodes", "2", "--eval-episodes", "2",
-        "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16", "--replay-capacity", "2000",
-        "--env", "training-v1"]  # test_training.MACHINERY_ENV: the machinery is world-independent, v1 compiles faster
+# --env training-v1 as test_training.MACHINERY_ENV: the machinery is world-independent, v1 compiles faster
+TINY = ["--algo", "td3", "--seeds", "2", "--episodes", "8", "--eval-every", "2", "--chunk-episodes", "2",
+        "--eval-episodes", "2", "--feature-sizes", "16,16", "--head-sizes", "32,32", "--batch-size", "16",
+        "--replay-capacity", "2000", "--env", "training-v1"]
 
 # train.py, with save_checkpoint made to die by SIGKILL at its DIE_AT-th call, at stage DIE_STAGE:
 # "tmp" once the new checkpoint is written beside the old one, "swap" once the old one has been
 # renamed away and before the new one takes its place (the two windows a stop can hit).
 DRIVER = r"""
 import os, shutil, signal, sys
-sys.path.insert(0, os.getcwd())
 import orbax.checkpoint as ocp
 from jaxnav.rl import experiment
 from jaxnav.cli import train

@@ -35,7 +35,7 @@ def fly(env, params, lv, keys):
 
 @functools.partial(jax.jit, static_argnums=0)
 def _rollouts(env, params, lv, keys, plans):
-    return jax.vmap(lambda l, k, p: reference.rollout(env, params, l, k, p))(lv, keys, plans)
+    return jax.vmap(lambda level, k, p: reference.rollout(env, params, level, k, p))(lv, keys, plans)
 
 START, GOAL = np.array([1.5, 2.0]), np.array([8.5, 7.0])
 # A wall across the map with a 1.6 m door off the straight line, and a box before it.
@@ -67,7 +67,7 @@ def test_streamed_reference_replays_one_episode_per_level_and_never_collides_on_
     for name in ("goal", "collision", "length"):
         np.testing.assert_array_equal(got[name], want[name], err_msg=name)
     np.testing.assert_allclose(got["path_length"], want["path_length"], rtol=1e-5)
-    solvable = np.asarray(jax.vmap(lambda l: planning.reachable(l, params))(lv))
+    solvable = np.asarray(jax.vmap(lambda level: planning.reachable(level, params))(lv))
     np.testing.assert_array_equal(np.isfinite(got["start_cost"]), solvable)  # a plan exactly where solvable
     assert not got["collision"].any() and got["goal"][solvable].all() and not got["goal"][~solvable].any()
 

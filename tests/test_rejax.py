@@ -20,7 +20,8 @@ def test_rejax_td3_trains_a_few_thousand_steps_on_the_native_env():
                             buffer_size=steps, fill_buffer=512, batch_size=64, skip_initial_evaluation=True)
     # rejax's own evaluation (greedy episodes on fresh maps, each cut at the
     # env_params.max_steps_in_episode it reads itself), on 16 episodes instead of its default 128.
-    algo = algo.replace(eval_callback=lambda a, ts, rng: rejax.evaluate.evaluate(a.make_act(ts), rng, a.env, a.env_params, 16))
+    algo = algo.replace(
+        eval_callback=lambda a, ts, rng: rejax.evaluate.evaluate(a.make_act(ts), rng, a.env, a.env_params, 16))
     ts, (lengths, returns) = jax.jit(algo.train)(jax.random.PRNGKey(0))
     lengths, returns = np.asarray(lengths), np.asarray(returns)
     assert int(ts.global_step) == steps and int(ts.replay_buffer.num_entries) == steps
@@ -29,7 +30,8 @@ def test_rejax_td3_trains_a_few_thousand_steps_on_the_native_env():
     leaves = jax.tree.leaves((ts.actor_ts.params, ts.critic_ts.params))
     assert all(np.isfinite(np.asarray(x)).all() for x in leaves)
     init = algo.init_state(jax.random.PRNGKey(0))
-    assert any(not np.allclose(a, b) for a, b in zip(jax.tree.leaves(init.actor_ts.params), jax.tree.leaves(ts.actor_ts.params)))
+    assert any(not np.allclose(a, b)
+               for a, b in zip(jax.tree.leaves(init.actor_ts.params), jax.tree.leaves(ts.actor_ts.params)))
     # The TD3 critic loss on the collected transitions, with rejax's own networks: finite.
     batch = ts.replay_buffer.sample(256, jax.random.PRNGKey(1))
     q = algo.vmap_critic(ts.critic_ts.params, batch.obs, batch.action)  # (2 critics, 256)

@@ -3,10 +3,10 @@ import jax
 import numpy as np
 import pytest
 from PIL import Image
+from test_env import ENV, empty_state
 
 import jaxnav
 from jaxnav.env import render
-from test_env import ENV, empty_state
 
 
 def test_animate_writes_a_gif_from_stacked_or_listed_states(tmp_path):

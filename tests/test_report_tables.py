@@ -165,7 +165,8 @@ def test_several_eval_files_side_by_side(tmp_path):
     header = next(line for line in text.split("**goal_rate**")[1].splitlines() if line.startswith("| scenario"))
     assert header == "| scenario | tao_td3 | td3 | tao_td3 [separate] |"
     # the second file's tao_td3 is its own column, and wins where its interval clears the others
-    assert _row(text, "goal_rate", "a").endswith(f"| **{np.mean(0.90 + seeds):.3f} ± {across_seeds(0.90 + seeds)['ci95']:.3f}** |")
+    assert _row(text, "goal_rate", "a").endswith(
+        f"| **{np.mean(0.90 + seeds):.3f} ± {across_seeds(0.90 + seeds)['ci95']:.3f}** |")
     assert "| tao_td3 [separate] | 0.125 | 2.00 |" in text
 
     # names with settings (eval.py's `tao_td3 history=1`) are columns too, after their algorithm's
@@ -189,7 +190,8 @@ def test_a_report_from_before_world_versions_lines_up_with_a_versioned_one(tmp_p
         summary = {m: across_seeds(0.5 + np.arange(3) / 100) for m in METRICS}
         (tmp_path / folder).mkdir()
         path = tmp_path / folder / "eval.json"
-        path.write_text(json.dumps({"episodes": 30, "seed": 0, "results": {n: {algo: {"summary": summary}} for n in names}}))
+        path.write_text(json.dumps({"episodes": 30, "seed": 0,
+                                    "results": {n: {algo: {"summary": summary}} for n in names}}))
         return str(path)
 
     old = write("old", "tao_td3", ["static1", "training"])  # bare names: v0, written before versions
@@ -231,11 +233,13 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
     assert "episodes 200..300" in text
     for m in rates["a"]:  # per seed, the mean of the evaluations at 200 and 300
         d, h = _welch_reference(rates["a"][m][:, 1:3].mean(1), rates["b"][m][:, 1:3].mean(1))
-        assert next(line for line in text.splitlines() if line.startswith(f"| {m} |")).endswith(f"| {d:+.3f} ± {h:.3f} |")
+        assert next(line for line in text.splitlines() if line.startswith(f"| {m} |")).endswith(
+            f"| {d:+.3f} ± {h:.3f} |")
     # Blocks: every pair of evaluations, as far as both runs got (c stopped after episode 200).
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "config.json").write_text((tmp_path / "b" / "config.json").read_text())
-    (tmp_path / "c" / "metrics.csv").write_text("".join((tmp_path / "b" / "metrics.csv").read_text().splitlines(True)[:21]))
+    (tmp_path / "c" / "metrics.csv").write_text(
+        "".join((tmp_path / "b" / "metrics.csv").read_text().splitlines(True)[:21]))
     for other, spans in (("b", [(100, 200), (300, 400)]), ("c", [(100, 200)])):
         text = _compare(str(tmp_path / "a"), str(tmp_path / other), "--upto", "1000", "--last", "2", "--blocks").stdout
         assert f"up to episode {spans[-1][1]}" in text
@@ -243,7 +247,8 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
         assert len(rows) == 3 * len(spans)
         for i, (first, last) in enumerate(spans):
             for m in rates["a"]:
-                d, h = _welch_reference(rates["a"][m][:, 2 * i:2 * i + 2].mean(1), rates["b"][m][:, 2 * i:2 * i + 2].mean(1))
+                d, h = _welch_reference(rates["a"][m][:, 2 * i:2 * i + 2].mean(1),
+                                        rates["b"][m][:, 2 * i:2 * i + 2].mean(1))
                 assert next(line for line in rows if line.startswith(f"| {first}..{last} | {m} |")).endswith(
                     f"| {d:+.3f} ± {h:.3f} |")
 
@@ -256,7 +261,8 @@ def test_compare_runs_gives_welch_intervals_for_runs_and_for_monte_carlo_files(t
 
     per_seed = {k: {m: v[:, i] for m, v in rates[k].items()} for k, i in (("a", 0), ("b", 1))}
     # A report from before world versions (bare names, several algorithms) against a versioned one.
-    old = write("old", {"training": {"tao_td3": per_seed["a"], "sac": per_seed["b"]}, "static1": {"sac": per_seed["b"]}})
+    old = write("old", {"training": {"tao_td3": per_seed["a"], "sac": per_seed["b"]},
+                        "static1": {"sac": per_seed["b"]}})
     new = write("new", {"training-v0": {"sac": per_seed["b"]}, "training-v1": {"sac": per_seed["a"]}})
     text = _compare(f"{old}:tao_td3", new).stdout
     assert "training-v1" not in text and "static1" not in text  # only the scenarios both hold
@@ -294,9 +300,11 @@ def _planned_report(tmp_path, folder="planned"):
     results, reference, planning = {}, {}, {}
     for env, dynamic in (("static1-v1", False), ("dynamic-v1", True)):
         summary = {m: across_seeds(0.5 + seeds) for m in METRICS + PLANNING_METRICS}
-        results[env] = {"td3": {"summary": summary, "per_seed": {m: list(0.5 + seeds) for m in METRICS + PLANNING_METRICS}}}
+        results[env] = {"td3": {"summary": summary,
+                                "per_seed": {m: list(0.5 + seeds) for m in METRICS + PLANNING_METRICS}}}
         reference[env] = {"name": "reference (map-aware, not learned)", "blind_to_dynamic_obstacles": dynamic,
-                          "summary": {m: {"mean": 0.9, "low": 0.85, "high": 0.94, "n": 100} for m in METRICS + PLANNING_METRICS}}
+                          "summary": {m: {"mean": 0.9, "low": 0.85, "high": 0.94, "n": 100}
+                                      for m in METRICS + PLANNING_METRICS}}
         planning[env] = {"solvable_share": {"mean": 0.75, "low": 0.66, "high": 0.82, "solvable": 75, "n": 100},
                          "seconds": 12.0, "shortest_path_median": 6.25}
     (tmp_path / folder).mkdir()
@@ -332,20 +340,23 @@ def test_an_old_report_beside_a_planned_one_and_compare_runs_on_spl(tmp_path):
     assert "| scenario | sac | td3 | reference (map-aware, not learned) |" in text.split("**goal_rate**")[1]
     assert "**spl**" not in _run("--eval", str(old / "eval.json"))  # an old file alone: the old tables
     rows = _compare(f"{planned}:td3", planned).stdout.splitlines()
-    assert any(r.startswith("| static1-v1 | spl |") for r in rows) and any(r.startswith("| static1-v1 | goal_rate_solvable |") for r in rows)
+    assert any(r.startswith("| static1-v1 | spl |") for r in rows)
+    assert any(r.startswith("| static1-v1 | goal_rate_solvable |") for r in rows)
     rows = _compare(f"{planned}:td3", str(old / "eval.json")).stdout.splitlines()
     assert not any("| spl |" in r for r in rows) and any("| goal_rate |" in r for r in rows)
 
 
 def test_plot_eval_draws_old_and_planned_reports(tmp_path):
     out = tmp_path / "planned.png"
-    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), _planned_report(tmp_path), "--out", str(out)],
+    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), _planned_report(tmp_path),
+                    "--out", str(out)],
                    check=True, capture_output=True)
     assert out.stat().st_size > 10_000
     old = tmp_path / "old.json"
     old.write_text(json.dumps({"episodes": 30, "seed": 0, "results": {"a": {"td3": {"summary": {
         m: across_seeds(0.5 + np.arange(3) / 100) for m in METRICS}}}}}))
-    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), str(old), "--out", str(tmp_path / "old.png")],
+    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), str(old),
+                    "--out", str(tmp_path / "old.png")],
                    check=True, capture_output=True)
 
 

@@ -82,15 +82,17 @@ P, PERIOD = "/", "session"
 
 
 @pytest.mark.parametrize("text, expected", [
-    (f"see {P}work/persist/runs/v1", True), (f"({P}tmp/wt9)", True), (f"`{P}home/u/x`", True), (f"{P}Users/me/", True),
-    (f"results{P}tmp/x", False), (f"https://example.org{P}home/page", False), (f".{P}opt/x", False), (f"~{P}work/x", False),
+    (f"see {P}work/persist/runs/v1", True), (f"({P}tmp/wt9)", True), (f"`{P}home/u/x`", True),
+    (f"{P}Users/me/", True), (f"results{P}tmp/x", False), (f"https://example.org{P}home/page", False),
+    (f".{P}opt/x", False), (f"~{P}work/x", False),
 ])
 def test_the_path_pattern_finds_absolute_paths_only(text, expected):
     assert bool(ABSOLUTE_PATH.search(text)) is expected
 
 
 @pytest.mark.parametrize("text, expected", [
-    (f"in {PERIOD} 11", True), (f"{PERIOD.title()}s 12-13", True), (f"the {PERIOD}-6/7 runs", True), (f"{PERIOD}\n12", True),
+    (f"in {PERIOD} 11", True), (f"{PERIOD.title()}s 12-13", True), (f"the {PERIOD}-6/7 runs", True),
+    (f"{PERIOD}\n12", True),
     ("a pytest session, 2 devices", False), ("sessions", False), ("2026-12-14, a31e37b", False),
 ])
 def test_the_work_period_pattern_finds_numbered_work_periods_only(text, expected):
@@ -109,7 +111,8 @@ def test_the_tested_lowest_versions_are_the_floors_of_pyproject():
     text = open(os.path.join(ROOT, "pyproject.toml")).read()
     deps = text[text.index("dependencies = ["):]
     floors = dict(re.findall(r'"([A-Za-z0-9_.-]+)>=([0-9.]+)"', deps[:deps.index("]")]))
-    pins = dict(re.findall(r"^([A-Za-z0-9_.-]+)==([0-9.]+)$", open(os.path.join(ROOT, ".ci", "lowest.txt")).read(), re.M))
+    pins = dict(re.findall(r"^([A-Za-z0-9_.-]+)==([0-9.]+)$", open(os.path.join(ROOT, ".ci", "lowest.txt")).read(),
+                           re.M))
     assert len(floors) == 8 and set(floors) <= set(pins), (floors, pins)
     for name, floor in floors.items():
         assert version(pins[name]) == version(floor), (name, floor, pins[name])

@@ -6,10 +6,10 @@ import json
 import jax
 import numpy as np
 import pytest
+from test_training import MACHINERY_ENV, TINY
 
 from jaxnav.rl import agents, policies
 from jaxnav.rl.experiment import Run, RunConfig, run
-from test_training import MACHINERY_ENV, TINY
 
 BASE = dict(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, env=MACHINERY_ENV)
 GRID = {"actor_lr": [1e-4, 1e-3], "critic_lr": [1e-4, 1e-3]}
@@ -59,7 +59,8 @@ def test_a_2x2_sweep_equals_the_four_runs_made_separately(swept, alone):
 @pytest.mark.slow
 def test_a_sweep_of_one_value_is_the_plain_run_bit_for_bit(alone, tmp_path):
     plain, plain_dir = alone[0]  # the grid's first configuration has the paper's rates
-    assert RunConfig(**BASE, hp=TINY).hparams() == RunConfig(**BASE, hp={**TINY, "actor_lr": 1e-4, "critic_lr": 1e-4}).hparams()
+    assert RunConfig(**BASE, hp=TINY).hparams() == RunConfig(
+        **BASE, hp={**TINY, "actor_lr": 1e-4, "critic_lr": 1e-4}).hparams()
     one = run(RunConfig(**BASE, hp=TINY, sweep={"tau": [0.005]}), str(tmp_path / "one"), log=quiet)
     jax.tree.map(np.testing.assert_array_equal, plain, one)
     got, want = _rows(tmp_path / "one" / "metrics.csv"), _rows(plain_dir / "metrics.csv")
@@ -113,7 +114,8 @@ def test_bad_sweeps_fail_clearly_naming_the_setting():
             RunConfig(**BASE, sweep=sweep).validate()
     with pytest.raises(ValueError, match="also set as a hyperparameter"):
         RunConfig(**BASE, hp={"actor_lr": 3e-4}, sweep={"actor_lr": [1e-4]}).validate()
-    RunConfig(**{**BASE, "algorithm": "sac"}, sweep={"alpha_lr": [1e-4, 3e-4], "target_entropy": [-2.0, -1.0]}).validate()
+    RunConfig(**{**BASE, "algorithm": "sac"},
+              sweep={"alpha_lr": [1e-4, 3e-4], "target_entropy": [-2.0, -1.0]}).validate()
     # A setting whose default is None (target_entropy) becomes a leaf once swept; the run must
     # still build (it once failed here with "differs in a static field").
     sac = Run(RunConfig(**{**BASE, "algorithm": "sac"}, sweep={"target_entropy": [-2.0, -1.0]}))

@@ -16,8 +16,8 @@ TINY = dict(feature_sizes=(16, 16), lstm_size=8, head_sizes=(32, 32), history=4,
             replay_capacity=2000)
 # The run machinery (chunks, checkpoints, resumes, sweeps, devices, processes) does not depend on
 # the world, and v1's programs compile faster than v2's: a TINY TD3 run takes 37 s against 52 s
-# from cold (medians of 2, 2026-12-22, 2-core AMD EPYC beside a training run, LLVM level 0). Its tests run on v1; world v2's training is
-# tested by the short runs below and by test_tour.
+# from cold (medians of 2, 2026-12-22, 2-core AMD EPYC beside a training run, LLVM level 0). Its
+# tests run on v1; world v2's training is tested by the short runs below and by test_tour.
 MACHINERY_ENV = "training-v1"
 
 
@@ -25,7 +25,8 @@ MACHINERY_ENV = "training-v1"
 def td3_runner():
     """The compiled programs of a 2-seed TINY TD3 run, evaluated every 2 episodes on 2 maps: the
     number of episodes and the chunk size do not enter them, so the runs below share one `Run`."""
-    return Run(RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY, env=MACHINERY_ENV))
+    return Run(RunConfig(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY,
+                         env=MACHINERY_ENV))
 
 
 def tiny_trainer(algo):
@@ -172,7 +173,8 @@ def test_cli_uses_one_host_device_per_core_unless_xla_flags_are_set():
 
 
 @pytest.mark.slow
-def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path, td3_runner, monkeypatch):
+def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_checkpoint(tmp_path, td3_runner,
+                                                                                       monkeypatch):
     from jaxnav.rl.experiment import load_checkpoint
 
     config = RunConfig(algorithm="td3", seeds=2, episodes=6, eval_every=2, chunk_episodes=2, eval_episodes=2, hp=TINY,

@@ -77,7 +77,8 @@ def test_obstacles_are_v1s():
     dropped = ~np.asarray(v2.active).any(1) & np.asarray(v1.active).any(1)  # the boxed-in fallback
     np.testing.assert_array_equal(np.asarray(v2.active)[~dropped], np.asarray(v1.active)[~dropped])
     assert dropped.mean() < 0.01
-    same = np.all(np.asarray(v2.start) == np.asarray(v1.start), axis=1) & np.all(np.asarray(v2.goal) == np.asarray(v1.goal), axis=1)
+    same = (np.all(np.asarray(v2.start) == np.asarray(v1.start), axis=1)
+            & np.all(np.asarray(v2.goal) == np.asarray(v1.goal), axis=1))
     def joined(lv):  # v1's goal's nearest node in its start's region: v2's first choice
         region = planning.start_regions(lv, params, lv.start[None], worlds.V2_NODES)[0]
         return planning.node_reached(region, lv.goal[None], params, worlds.V2_NODES)[0]
@@ -111,7 +112,8 @@ def test_fallback_goal_on_packed_rows_equals_the_plain_count_over_every_node():
         masks = rng.random((2, n, n)) < density
         starts = rng.uniform(lo, hi, (2, 2)).astype(np.float32)
         key = jax.random.key(trial)
-        has_node, node_of, drawn, farthest, any_home = jax.device_get(fn(planning.pack(jnp.asarray(masks)), starts, key))
+        has_node, node_of, drawn, farthest, any_home = jax.device_get(
+            fn(planning.pack(jnp.asarray(masks)), starts, key))
         home = masks.reshape(2, -1) & inside
         d2 = np.asarray(jnp.sum((jnp.asarray(nodes)[None] - jnp.asarray(starts)[:, None]) ** 2, axis=-1))
         count = np.cumsum(home & (d2 >= np.float32(params.min_start_goal_dist) ** 2), axis=1)

@@ -5,10 +5,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference import point_in_polygon_ref, point_segment_distance_ref
 
 import jaxnav
 from jaxnav.env import mapstats, scenarios, worlds
-from reference import point_in_polygon_ref, point_segment_distance_ref
 
 # sha256 (first 16 hex digits) of 8 resets and 120 auto-reset steps of fixed actions per scenario,
 # one compiled program per world with the scenario's params as its argument (`_digest`), under

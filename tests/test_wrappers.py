@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav.env.wrappers import (EpisodeStatistics, LevelPool, ObservationWindow, PoolParams, init_window,
-                                 push_window, sample_pool)
+from jaxnav.env.wrappers import (
+    EpisodeStatistics,
+    LevelPool,
+    ObservationWindow,
+    PoolParams,
+    init_window,
+    push_window,
+    sample_pool,
+)
 from jaxnav.rl import tao
 
 ENV, PARAMS = jaxnav.make("training-v2")
@@ -20,8 +27,8 @@ def run(env, params, steps, key=jax.random.PRNGKey(0), action=(0.6, 0.0)):
     step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def body(state, k):
-        obs, state, reward, done, info = step(jax.random.split(k, N), state, jnp.broadcast_to(jnp.array(action), (N, 2)),
-                                              params)
+        obs, state, reward, done, info = step(jax.random.split(k, N), state,
+                                              jnp.broadcast_to(jnp.array(action), (N, 2)), params)
         return state, (obs, state, reward, done, info)
 
     last, out = jax.lax.scan(body, state, jax.random.split(key, steps))
@@ -93,7 +100,8 @@ def test_rejax_ppo_trains_on_the_window():
     rejax = pytest.importorskip("rejax")
     env = ObservationWindow(ENV, 4)
     algo = rejax.PPO.create(env=env, env_params=PARAMS, num_envs=8, num_steps=16, num_epochs=1, num_minibatches=2,
-                            total_timesteps=256, eval_freq=256, skip_initial_evaluation=True, normalize_observations=True)
+                            total_timesteps=256, eval_freq=256, skip_initial_evaluation=True,
+                            normalize_observations=True)
     algo = algo.replace(eval_callback=lambda a, ts, rng: ts.last_obs.shape)
     ts, _ = jax.jit(algo.train)(jax.random.PRNGKey(0))
     assert int(ts.global_step) == 256 and ts.last_obs.shape == (8, 4, ENV.obs_dim)

@@ -12,8 +12,16 @@ casting), `worlds` (how each world version makes obstacles), `scenarios` (Table 
 gymnax 1.0 API; needs gymnax)."""
 from jaxnav.env import geometry, worlds
 from jaxnav.env.navenv import EnvParams, EnvState, Level, NavEnv
-from jaxnav.env.scenarios import (SCENARIOS, VERSIONS, full_name, make, registered_envs, scenario_names, scenario_params,
-                                  stack_params)
+from jaxnav.env.scenarios import (
+                                  SCENARIOS,
+                                  VERSIONS,
+                                  full_name,
+                                  make,
+                                  registered_envs,
+                                  scenario_names,
+                                  scenario_params,
+                                  stack_params,
+)
 
 __all__ = ["EnvParams", "EnvState", "Level", "NavEnv", "SCENARIOS", "VERSIONS", "full_name", "geometry", "make",
            "registered_envs", "scenario_names", "scenario_params", "stack_params", "worlds"]

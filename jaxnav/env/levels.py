@@ -31,7 +31,8 @@ import numpy as np
 from jaxnav.env import scenarios
 from jaxnav.env.navenv import Level, NavEnv
 
-__all__ = ["FORMAT_VERSION", "Level", "check_meta", "field_specs", "from_polygons", "load", "meta_for", "num_levels", "save"]
+__all__ = ["FORMAT_VERSION", "Level", "check_meta", "field_specs", "from_polygons", "load", "meta_for", "num_levels",
+           "save"]
 
 FORMAT_VERSION = 1
 

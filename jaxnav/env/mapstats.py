@@ -4,12 +4,18 @@ NumPy float64 throughout, and the rasteriser is matplotlib's point-in-path test,
 check `jaxnav.env.worlds` rather than repeat it. Used by `scripts/world_stats.py` to fix and report
 the world settings (solidity, pockets, covered fraction, reachability).
 
-Everything here is NumPy and matplotlib except `reachable` and `shortest_path_length`, which import shapely (the `mapstats`
-extra: `pip install 'jaxnav[mapstats]'`) when called, so `import jaxnav` never needs it.
+Everything here is NumPy and matplotlib except `reachable` and `shortest_path_length`, which import
+shapely (the `mapstats` extra: `pip install 'jaxnav[mapstats]'`) when called, so `import jaxnav`
+never needs it.
 
 A polygon here is `(n, 2)` float64, its ring without padding.
 """
 from __future__ import annotations
+
+import datetime
+import os
+import platform
+import subprocess
 
 import numpy as np
 from matplotlib.path import Path
@@ -145,7 +151,8 @@ def reachable(polys: list[np.ndarray], map_size: float, radius: float, start, go
     buffering, which again only grows the obstacles.)"""
     shapely = _shapely()
     home = _home_component(polys, map_size, radius, start, quad_segs)
-    return home is not None and bool(shapely.distance(home, shapely.points(float(goal[0]), float(goal[1]))) < goal_radius)
+    return home is not None and bool(
+        shapely.distance(home, shapely.points(float(goal[0]), float(goal[1]))) < goal_radius)
 
 
 def _shapely():
@@ -220,3 +227,30 @@ def shortest_path_length(polys: list[np.ndarray], map_size: float, radius: float
         done[k] = True
         best = np.minimum(best, best[k] + dist[k])
     return float(np.min(best + leg))
+
+
+# The repository (a checkout with jaxnav installed editable): `provenance` asks git about it.
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial share k/n (95% for z = 1.96)."""
+    p, z2 = k / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return float(centre - half), float(centre + half)
+
+
+def provenance() -> str:
+    """Date, commit (marked when the code differs from it) and CPU model of this run."""
+    git = lambda *a: subprocess.run(["git", *a], cwd=_ROOT, capture_output=True, text=True).stdout.strip()
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    if git("status", "--porcelain", "--untracked-files=no", "--", "jaxnav", "scripts"):
+        commit += " with uncommitted changes"
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{datetime.date.today().isoformat()}, commit {commit}, CPU {cpu}"

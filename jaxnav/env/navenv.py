@@ -20,8 +20,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxnav.env import autoreset, geometry, worlds
 from jaxnav._jaxutil import threefry
+from jaxnav.env import autoreset, geometry, worlds
 from jaxnav.env.spaces import Box, Dict
 
 
@@ -371,7 +371,8 @@ class NavEnv:
         num_vertices (1 + M,) (0 for an absent obstacle), rings to visit (): the map walls first
         (4 corners, padded), then the obstacle slots; the count stops after the last active slot."""
         L, W = params.map_size, max(self.max_vertices, 4)  # ring width: padding repeats vertex 0
-        pad = lambda ring: jnp.concatenate([ring, jnp.broadcast_to(ring[..., :1, :], ring.shape[:-2] + (W - ring.shape[-2], 2))], -2)
+        pad = lambda ring: jnp.concatenate(
+            [ring, jnp.broadcast_to(ring[..., :1, :], ring.shape[:-2] + (W - ring.shape[-2], 2))], -2)
         walls = pad(jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * L)
         rings = jnp.concatenate([walls[None], pad(state.centres[:, None, :] + state.shapes)])
         num_vertices = jnp.concatenate([jnp.array([4], jnp.int32), jnp.where(state.active, state.num_vertices, 0)])
@@ -480,13 +481,16 @@ class NavEnv:
             positive(name)
         for name in ["terminal_reward", "alpha", "beta", "lam"]:  # any sign is a reward; NaN is not
             need(math.isfinite(getattr(p, name)), f"{name} must be finite, got {getattr(p, name)}")
-        need(0 <= p.proximity_threshold < math.inf, f"proximity_threshold must be >= 0 and finite, got {p.proximity_threshold}")
-        need(isinstance(p.max_steps_in_episode, int) and p.max_steps_in_episode >= 1, f"max_steps_in_episode must be an integer >= 1, got {p.max_steps_in_episode}")
+        need(0 <= p.proximity_threshold < math.inf,
+             f"proximity_threshold must be >= 0 and finite, got {p.proximity_threshold}")
+        need(isinstance(p.max_steps_in_episode, int) and p.max_steps_in_episode >= 1,
+             f"max_steps_in_episode must be an integer >= 1, got {p.max_steps_in_episode}")
         for name in ["num_static", "num_dynamic"]:
             value = getattr(p, name)
             need(isinstance(value, int) and value >= 0, f"{name} must be an integer >= 0, got {value}")
         total = p.num_static + p.num_dynamic
-        need(total <= self.max_obstacles, f"num_static + num_dynamic must be <= max_obstacles ({self.max_obstacles}), got {total}")
+        need(total <= self.max_obstacles,
+             f"num_static + num_dynamic must be <= max_obstacles ({self.max_obstacles}), got {total}")
         need(0.0 < p.density < 1.0, f"density must be in (0, 1), got {p.density}")
         need(p.area_std >= 0, f"area_std must be >= 0, got {p.area_std}")
         need(0 < p.area_min <= 1.0 <= p.area_max, f"need 0 < area_min <= 1 <= area_max, got {p.area_min}, {p.area_max}")
@@ -506,7 +510,8 @@ class NavEnv:
              f"irregularity must be in [0, 1 - 2/min_vertices] = [0, {irregularity_max:.3f}] (a larger one can leave "
              f"a gap over π between vertices, a self-intersecting obstacle), got {p.irregularity}")
         need(p.spikiness >= 0.0, f"spikiness must be >= 0, got {p.spikiness}")
-        need(0.0 < p.radius_min <= 1.0 <= p.radius_max, f"need 0 < radius_min <= 1 <= radius_max, got {p.radius_min}, {p.radius_max}")
+        need(0.0 < p.radius_min <= 1.0 <= p.radius_max,
+             f"need 0 < radius_min <= 1 <= radius_max, got {p.radius_min}, {p.radius_max}")
         need(p.area_scale > 0.0, f"area_scale must be > 0, got {p.area_scale}")
         need(p.dynamic_speed >= 0 and p.dynamic_noise >= 0, "dynamic_speed and dynamic_noise must be >= 0")
         need(0.0 < p.fov_half_angle <= math.pi, f"fov_half_angle must be in (0, π], got {p.fov_half_angle}")
@@ -517,7 +522,8 @@ class NavEnv:
         half_diag = (p.map_size - 2 * p.spawn_margin) / math.sqrt(2)
         need(
             0 <= p.min_start_goal_dist <= half_diag,
-            f"min_start_goal_dist must be in [0, {half_diag:.3f}] (half the spawn square's diagonal), got {p.min_start_goal_dist}",
+            f"min_start_goal_dist must be in [0, {half_diag:.3f}] (half the spawn square's diagonal), "
+            f"got {p.min_start_goal_dist}",
         )
         return params
 

@@ -28,12 +28,13 @@ it was 86.7% at 100 nodes, 90.3% at 128 and 92.5% at 256, and most of the maps i
 when the disk grows by 2-5 cm. It never called a closed map open.
 
 **Cost.** The free raster is built row by row: each (row, edge) pair gives the interval of the
-row within reach of the edge (a capsule's cross-section), written as bit masks of 32 columns per word. That is O(rows × edges)
-work instead of O(rows × columns × edges) for every node's distance to every edge. The flood fill
-then runs on the packed words (32 nodes per operation).
+row within reach of the edge (a capsule's cross-section), written as bit masks of 32 columns per
+word. That is O(rows × edges) work instead of O(rows × columns × edges) for every node's distance
+to every edge. The flood fill then runs on the packed words (32 nodes per operation).
 
 **Path length** (`goal_distance_field`, `shortest_path_length`): shortest distances (Bellman-Ford's
-fixed point, reached by Gauss-Seidel row sweeps) over the 16-neighbour lattice (axis, diagonal and knight's moves), from the free nodes inside the goal disk.
+fixed point, reached by Gauss-Seidel row sweeps) over the 16-neighbour lattice (axis, diagonal and
+knight's moves), from the free nodes inside the goal disk.
 Known error: ℓ̂ ≥ ℓ* always (a real path); on a straight line in open space the 16-neighbour metric
 exceeds the Euclidean length by at most 2.7% (at the angle between two move directions), plus at
 most about h at each end where the path joins the lattice; near obstacles the lattice may detour

@@ -31,8 +31,8 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav.env import geometry, planning
 from jaxnav._jaxutil import threefry
+from jaxnav.env import geometry, planning
 
 
 def _areas_shapes(key, params, M: int, V: int):
@@ -134,7 +134,8 @@ def _region_goal(regions, starts, key, params):
     lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
     xy = planning.node_coords(params, n)
     square = (xy >= lo) & (xy <= hi)  # a goal stays in the spawn square (its space)
-    d2 = (xy[None, None, :] - starts[:, None, 0:1]) ** 2 + (xy[None, :, None] - starts[:, None, 1:2]) ** 2  # (S, rows, cols)
+    # (S, rows, cols)
+    d2 = (xy[None, None, :] - starts[:, None, 0:1]) ** 2 + (xy[None, :, None] - starts[:, None, 1:2]) ** 2
     home = regions & planning.pack(square[None, :] & square[:, None])  # (S, rows, W)
     far = home & planning.pack(d2 >= params.min_start_goal_dist**2)
     count = jnp.cumsum(jax.lax.population_count(far).reshape(S, -1).astype(jnp.int32), axis=1)  # (S, rows·W)
@@ -167,8 +168,8 @@ def obstacles_v2(key, start, goal, params, M: int, V: int, K: int) -> dict[str, 
     the goal is a node of the first start's region in the spawn square that has nodes
     `min_start_goal_dist` from it, drawn uniformly among those (a free node is more than
     uav_radius + h/√2 = 0.31 m from every static obstacle); if neither has, the start is s0 and
-    the goal the farthest node of its region (the minimum distance then fails); if the region has no node in the spawn square (s0 boxed in within a
-    node of itself), the obstacles are dropped and g0 kept."""
+    the goal the farthest node of its region (the minimum distance then fails); if the region has
+    no node in the spawn square (s0 boxed in within a node of itself), the obstacles are dropped and g0 kept."""
     obs = obstacles_v1(key, start, goal, params, M, V, K)
     draft = _Draft(start, goal, obs["centres"], obs["shapes"], obs["active"], obs["dynamic"])
     starts = jnp.stack([start, goal])

@@ -21,8 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.env import geometry
-from jaxnav.rl import tao
 from jaxnav.env.navenv import EnvParams, EnvState, NavEnv
+from jaxnav.rl import tao
 
 COLLISION_CLASSES = ("continuous", "wraparound", "late", "lost", "never", "wall")
 TIMEOUT_CLASSES = ("looping", "not_looping")
@@ -79,7 +79,8 @@ def record_from(env: NavEnv, params: EnvParams, policy, key, obs0, state: EnvSta
         edges = env.obstacle_segments(new, params)
         hit, wall = env.contacts(state.pos, new, params, edges)
         t = rec.length + 1
-        rec = Record(pos=rec.pos.at[t].set(new.pos), visible=rec.visible.at[t].set(visible_slots(env, new, params, edges)),
+        rec = Record(pos=rec.pos.at[t].set(new.pos),
+                     visible=rec.visible.at[t].set(visible_slots(env, new, params, edges)),
                      hit=hit & info["collision"], hit_wall=wall & info["collision"], goal=info["goal"],
                      collision=info["collision"], length=t)
         return rec, new, tao.push_window(window, policy.row(obs)), key, done | (t >= T)

@@ -30,21 +30,24 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     On CPUs the collectives go over gloo (TCP)."""
     explicit = (coordinator, num_processes, process_id)
     if auto and any(v is not None for v in explicit):
-        raise ValueError("--distributed-auto detects the processes itself; leave out --coordinator, --num-processes and --process-id")
+        raise ValueError("--distributed-auto detects the processes itself; "
+                         "leave out --coordinator, --num-processes and --process-id")
     if not auto and all(v is None for v in explicit):
         return
     if not isinstance(timeout, int) or timeout < 1:
         raise ValueError(f"--distributed-timeout must be an integer >= 1 (seconds), got {timeout!r}")
     if not auto:
         if any(v is None for v in explicit):
-            raise ValueError("a multi-process run needs all of --coordinator HOST:PORT, --num-processes N and --process-id I")
+            raise ValueError("a multi-process run needs all of --coordinator HOST:PORT, --num-processes N "
+                             "and --process-id I")
         host, _, port = coordinator.rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise ValueError(f"--coordinator must be HOST:PORT (e.g. 10.0.0.1:1234), got {coordinator!r}")
         if not isinstance(num_processes, int) or num_processes < 1:
             raise ValueError(f"--num-processes must be an integer >= 1, got {num_processes!r}")
         if not isinstance(process_id, int) or not 0 <= process_id < num_processes:
-            raise ValueError(f"--process-id must be in [0, {num_processes - 1}] for {num_processes} processes, got {process_id!r}")
+            raise ValueError(f"--process-id must be in [0, {num_processes - 1}] for {num_processes} processes, "
+                             f"got {process_id!r}")
         if num_processes == 1:
             return  # one process: the plain run
         if process_id > 0:
@@ -59,17 +62,20 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     jax.distributed.initialize(**kwargs, initialization_timeout=timeout, heartbeat_timeout_seconds=timeout,
                                shutdown_timeout_seconds=timeout)
     if not auto and jax.process_count() != num_processes:
-        raise ValueError(f"--num-processes {num_processes}, but the coordinator {coordinator} runs {jax.process_count()} "
-                         "processes: give every process the same --num-processes")
+        raise ValueError(f"--num-processes {num_processes}, but the coordinator {coordinator} "
+                         f"runs {jax.process_count()} processes: give every process the same --num-processes")
 
 
 def add_arguments(parser) -> None:
     """The command-line flags of `initialize` (train.py and eval.py)."""
-    g = parser.add_argument_group("several processes, one per host (jax.distributed; docs/training.md, \"Several processes, several machines\")")
-    g.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="process 0's address, the same for every process")
+    g = parser.add_argument_group("several processes, one per host "
+                                  "(jax.distributed; docs/training.md, \"Several processes, several machines\")")
+    g.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="process 0's address, the same for every process")
     g.add_argument("--num-processes", type=int, default=None, help="processes in the run")
     g.add_argument("--process-id", type=int, default=None, help="this process, 0 .. N-1 (0 writes the files)")
-    g.add_argument("--distributed-auto", action="store_true", help="let jax.distributed.initialize() detect the processes (SLURM, ...)")
+    g.add_argument("--distributed-auto", action="store_true",
+                   help="let jax.distributed.initialize() detect the processes (SLURM, ...)")
     g.add_argument("--distributed-timeout", type=int, default=300,
                    help="seconds to wait for the other processes, and to notice a lost one (default: 300)")
 
@@ -144,7 +150,8 @@ def check_same(text: str, what: str) -> None:
     every = multihost_utils.process_allgather(digest)
     if not (every == every[0]).all():
         differ = sorted({int(i) for i in np.nonzero((every != every[0]).any(-1))[0]})
-        raise ValueError(f"the processes were started with different {what} (process(es) {differ} differ from process 0); "
+        raise ValueError(f"the processes were started with different {what} "
+                         f"(process(es) {differ} differ from process 0); "
                          "run the same command on every host, changing only --process-id")
 
 

@@ -30,7 +30,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
-
 from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxnav
@@ -47,7 +46,8 @@ class RunConfig:
     episodes: int = 10_000  # per seed (paper)
     env: str = "training"  # a bare name means the latest world version; stored versioned
     eval_every: int = 100  # episodes between evaluations (paper)
-    chunk_episodes: int | None = None  # episodes per compiled program (evaluations inside); None: the multiple of eval_every nearest 1,000 from below
+    # episodes per compiled program (evaluations inside); None: the multiple of eval_every nearest 1,000 from below
+    chunk_episodes: int | None = None
     eval_episodes: int = 30  # random `training` maps per evaluation (paper)
     seed: int = 0  # base seed; seed i uses fold_in(PRNGKey(seed), i)
     hp: dict = dataclasses.field(default_factory=dict)  # HParams overrides
@@ -92,9 +92,11 @@ class RunConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if self.chunk_episodes is not None and (isinstance(self.chunk_episodes, bool) or not isinstance(self.chunk_episodes, int)
+        if self.chunk_episodes is not None and (isinstance(self.chunk_episodes, bool)
+                                                or not isinstance(self.chunk_episodes, int)
                                                 or self.chunk_episodes < 1 or self.chunk_episodes % self.eval_every):
-            raise ValueError(f"chunk_episodes must be a positive multiple of eval_every ({self.eval_every}), got {self.chunk_episodes!r}")
+            raise ValueError(f"chunk_episodes must be a positive multiple of eval_every ({self.eval_every}), "
+                             f"got {self.chunk_episodes!r}")
         self.hparams()  # raises on bad hyperparameters
         self._validate_sweep()
 
@@ -104,10 +106,12 @@ class RunConfig:
         allowed = agents.TUNABLE_BY_ALGORITHM[self.algorithm]
         for name, values in self.sweep.items():
             if name not in allowed:
-                raise ValueError(f"sweep: {name!r} is not a tunable setting of {self.algorithm}; allowed: {', '.join(allowed)} "
+                raise ValueError(f"sweep: {name!r} is not a tunable setting of {self.algorithm}; "
+                                 f"allowed: {', '.join(allowed)} "
                                  "(sizes and structure cannot vary inside one program: train them as separate runs)")
             if name in self.hp:
-                raise ValueError(f"sweep: {name} is also set as a hyperparameter ({self.hp[name]}); give it in one place")
+                raise ValueError(f"sweep: {name} is also set as a hyperparameter ({self.hp[name]}); "
+                                 "give it in one place")
             if not isinstance(values, (list, tuple)) or not values:
                 raise ValueError(f"sweep: {name} needs a non-empty list of values, got {values!r}")
             if len(set(values)) != len(values):
@@ -160,7 +164,8 @@ class Run:
         self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
         each, tr = self._each, self.trainer
         self._init = jax.jit(each(tr.init))
-        self._chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp), static_argnums=1)
+        self._chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp),
+                              static_argnums=1)
         self._blocks = jax.jit(self._train_and_evaluate, static_argnums=(3, 4))
         self.progress = None  # called by the program after each evaluation (see `run`)
 
@@ -347,11 +352,13 @@ def _check_finite(log: dict, first_episode: int, tags: list[dict]) -> None:
         if bad.any():
             row, ep = np.argwhere(bad)[0]
             tag = dict(tags[row])
-            where = f"seed {tag.pop('seed')}" + (f" of config {tag.pop('config')} ({label(tag)})" if "config" in tag else "")
+            where = f"seed {tag.pop('seed')}" + (
+                f" of config {tag.pop('config')} ({label(tag)})" if "config" in tag else "")
             raise FloatingPointError(f"{name} is not finite at episode {first_episode + ep + 1}, {where}")
 
 
-def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner: Run | None = None) -> training.TrainState:
+def run(config: RunConfig, out_dir: str, resume: bool = False, log=print,
+        runner: Run | None = None) -> training.TrainState:
     """Train (or resume) into `out_dir`; evaluate every `eval_every` episodes; export at the end.
 
     `resume=True` continues from the checkpoint, or starts at episode 0 when there is none yet (a
@@ -415,7 +422,8 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
         log(f"episode {episode:>6}/{config.episodes}  {rate:6.2f} ep/s  ETA {eta / 60:7.1f} min  "
             f"eval goal {summary['goal_rate']:.2f} collision {summary['collision_rate']:.2f} "
             f"timeout {summary['timeout_rate']:.2f} return {summary['return']:8.1f}"
-            + (f"  goal by config {' '.join(f'{g:.2f}' for g in summary['goal_by_config'])}" if config.sweep else ""), flush=True)
+            + (f"  goal by config {' '.join(f'{g:.2f}' for g in summary['goal_by_config'])}" if config.sweep else ""),
+            flush=True)
 
     runner.progress = progress
     try:
@@ -432,7 +440,8 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print, runner
                 logged = slice(b * block, (b + 1) * block)
                 if main:
                     _append_csv(os.path.join(out_dir, "metrics.csv"), [
-                        {"episode": episode, **tag, **{k: float(v[b, r]) for k, v in ev.items()}} for r, tag in enumerate(tags)])
+                        {"episode": episode, **tag, **{k: float(v[b, r]) for k, v in ev.items()}}
+                        for r, tag in enumerate(tags)])
                     _append_csv(os.path.join(out_dir, "train_log.csv"), [
                         {"episode": episode, **tag, **{k: float(np.mean(v[r, logged])) for k, v in chunk.items()}}
                         for r, tag in enumerate(tags)])

@@ -177,8 +177,9 @@ class BF16LSTM(nn.Module):
     @nn.compact
     def __call__(self, seq: jax.Array) -> jax.Array:
         gates = "ifgo"  # OptimizedLSTMCell's order in its fused kernel
-        wi = jnp.concatenate([_GateKernel(self.features, False, nn.initializers.lecun_normal(), name=f"i{g}")(seq.shape[-1])[0]
-                              for g in gates], axis=-1)
+        wi = jnp.concatenate([
+            _GateKernel(self.features, False, nn.initializers.lecun_normal(), name=f"i{g}")(seq.shape[-1])[0]
+            for g in gates], axis=-1)
         wh, bh = zip(*(_GateKernel(self.features, True, orthogonal_init, name=f"h{g}")(self.features) for g in gates))
         wh, bh = jnp.concatenate(wh, axis=-1), jnp.concatenate(bh, axis=-1)
         return lstm_final_state(seq, wi, wh, bh)
@@ -344,7 +345,8 @@ def backbone_from_rows(backbone: Backbone, variables: dict, rows: jax.Array) -> 
         return (c, h), None
 
     zero = jnp.zeros(rows.shape[:1] + wh.shape[:1], jnp.float32)
-    # unrolled: faster than unroll=1 or 4 in `bench/train_profile.py --rollout-only` (2026-12-14, e21ea36, 2-core AVX-512 Xeon)
+    # unrolled: faster than unroll=1 or 4 in `bench/train_profile.py --rollout-only`
+    # (2026-12-14, e21ea36, 2-core AVX-512 Xeon)
     (_, h), _ = jax.lax.scan(step, (zero, zero), jnp.swapaxes(rows, 0, 1), unroll=True)
     return h
 

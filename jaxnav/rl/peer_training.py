@@ -61,7 +61,8 @@ SAC_SETTINGS = {
     "batch_size": 256,  # rejax's default, stated
     "learning_rate": 3e-4,  # rejax's default, stated
     "normalize_observations": True,  # rejax: False, as for PPO
-    "agent_kwargs": {"hidden_layer_sizes": (256, 256), "activation": "relu"},  # rejax: (64, 64) swish; the paper's MLP width
+    # rejax: (64, 64) swish; the paper's MLP width
+    "agent_kwargs": {"hidden_layer_sizes": (256, 256), "activation": "relu"},
 }
 TD3_SETTINGS = dict(SAC_SETTINGS)
 # TAO-TD3's encoder (SPEC §6: a feature MLP on each observation of the window, an LSTM over the

@@ -19,8 +19,8 @@ import functools
 
 import jax
 import jax.numpy as jnp
-from jax.sharding import PartitionSpec
 import numpy as np
+from jax.sharding import PartitionSpec
 
 from jaxnav.env import level_plans, reference
 from jaxnav.env.levels import Level, num_levels

@@ -28,8 +28,8 @@ import numpy as np
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxnav.rl import agents, replay, tao
 from jaxnav.env.navenv import EnvParams, NavEnv
+from jaxnav.rl import agents, replay, tao
 
 
 @struct.dataclass

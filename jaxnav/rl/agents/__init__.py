@@ -28,10 +28,20 @@ import jax.numpy as jnp
 
 from jaxnav.rl import replay, tao
 from jaxnav.rl.agents import common, sac, td3
-from jaxnav.rl.agents.common import ALGORITHMS, BACKBONES, PAPER_ALGORITHMS, TUNABLE, TUNABLE_BY_ALGORITHM, AgentState, HParams, stack_hparams
+from jaxnav.rl.agents.common import (
+    ALGORITHMS,
+    BACKBONES,
+    PAPER_ALGORITHMS,
+    TUNABLE,
+    TUNABLE_BY_ALGORITHM,
+    AgentState,
+    HParams,
+    stack_hparams,
+)
 
 __all__ = [
-    "ALGORITHMS", "BACKBONES", "PAPER_ALGORITHMS", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams", "stack_hparams", "init", "init_replay", "update",
+    "ALGORITHMS", "BACKBONES", "PAPER_ALGORITHMS", "TUNABLE", "TUNABLE_BY_ALGORITHM", "AgentState", "HParams",
+    "stack_hparams", "init", "init_replay", "update",
     "maybe_update", "can_update", "act", "window_policy", "empty_metrics", "common", "td3", "sac",
 ]
 

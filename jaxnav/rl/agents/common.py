@@ -68,7 +68,8 @@ class HParams:
 
     algorithm: str = _static("tao_td3", "'tao_td3' | 'td3' | 'sac' (the paper's), or 'td3_stacked': TD3 on the "
                              "flattened H-observation window (ours)")
-    backbone: str = _static("shared", "'shared': one backbone trained by the critic, the actor reads it through stop_gradient; 'separate': one each (ours, SPEC §6)")
+    backbone: str = _static("shared", "'shared': one backbone trained by the critic, the actor reads it through "
+                                      "stop_gradient; 'separate': one each (ours, SPEC §6)")
     # --- sizes
     obs_dim: int = _static(23, "3 + B observation entries")
     action_dim: int = _static(2, "(v, omega) in [-1, 1]^2")

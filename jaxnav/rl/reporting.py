@@ -1,0 +1,28 @@
+"""A training run's folder (config.json, metrics.csv) read for the reports: shared by
+scripts/report_tables.py and scripts/compare_runs.py."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import numpy as np
+
+END_METRICS = ("goal_rate", "collision_rate", "timeout_rate")
+
+
+def last_evaluations(rows: list[dict], last: int) -> tuple[list[int], dict]:
+    """A run's metrics rows -> the episodes of its last `last` evaluations, and per metric the
+    (seeds,) means over them."""
+    episodes = sorted({int(r["episode"]) for r in rows})[-last:]
+    seeds = sorted({int(r["seed"]) for r in rows})
+    return episodes, {metric: np.array([np.mean([float(r[metric]) for r in rows
+                                                 if int(r["seed"]) == s and int(r["episode"]) in episodes])
+                                        for s in seeds]) for metric in END_METRICS}
+
+
+def run_rows(run: str) -> tuple[str, list[dict]]:
+    with open(os.path.join(run, "config.json")) as f:
+        algo = json.load(f)["algorithm"]
+    with open(os.path.join(run, "metrics.csv"), newline="") as f:
+        return algo, list(csv.DictReader(f))
