@@ -24,7 +24,8 @@ import numpy as np
 
 import jaxnav
 from jaxnav.env import mapstats, planning, worlds
-from jaxnav.env.mapstats import provenance, wilson
+from jaxnav.env.mapstats import provenance
+from jaxnav.rl.statistics import wilson  # the one Wilson interval (scipy's)
 
 
 def sample(name: str, n: int, seed: int, chunk: int = 2000):

@@ -24,7 +24,8 @@ import numpy as np
 
 import jaxnav
 from jaxnav.env import mapstats, scenarios, worlds
-from jaxnav.env.mapstats import provenance, wilson
+from jaxnav.env.mapstats import provenance
+from jaxnav.rl.statistics import wilson  # the one Wilson interval (scipy's)
 
 TARGETS = {"median solidity <=": 0.70, "median deepest pocket >=": 0.8, "share of pockets > 0.5 m >=": 0.60}
 COVER_TOLERANCE = 0.02

@@ -233,14 +233,6 @@ def shortest_path_length(polys: list[np.ndarray], map_size: float, radius: float
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a binomial share k/n (95% for z = 1.96)."""
-    p, z2 = k / n, z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return float(centre - half), float(centre + half)
-
-
 def provenance() -> str:
     """Date, commit (marked when the code differs from it) and CPU model of this run."""
     git = lambda *a: subprocess.run(["git", *a], cwd=_ROOT, capture_output=True, text=True).stdout.strip()
