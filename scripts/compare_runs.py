@@ -30,14 +30,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 
 import numpy as np
 
 from jaxnav.env.scenarios import full_name
 from jaxnav.rl.reporting import END_METRICS, last_evaluations, run_rows
-from jaxnav.rl.statistics import across_seeds
+from jaxnav.rl.statistics import across_seeds, welch
 
 
 def per_seed(run: str, rows: list[dict], upto: int, last: int) -> tuple[dict, tuple[int, int]]:
@@ -46,15 +45,6 @@ def per_seed(run: str, rows: list[dict], upto: int, last: int) -> tuple[dict, tu
     if len(episodes) < last:
         raise SystemExit(f"{run}: only {len(episodes)} evaluations at or before episode {upto}, need --last {last}")
     return means, (episodes[0], episodes[-1])
-
-
-def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """Mean of b − a and its 95% Welch half-width (normal quantile 1.96 would understate it at
-    ten seeds; the t quantile at Welch's degrees of freedom is used)."""
-    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if va + vb > 0 else math.inf
-    from scipy import stats  # noqa: PLC0415  (scipy comes with jax)
-    return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, dof) * math.sqrt(va + vb))
 
 
 def eval_spec(spec: str) -> tuple[str, str]:

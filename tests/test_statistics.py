@@ -7,6 +7,7 @@ import os
 
 import jax
 import numpy as np
+import pytest
 
 from jaxnav.rl import statistics
 
@@ -83,3 +84,28 @@ def test_wilson_reproduces_every_committed_reference_interval():
                 assert abs(low - s["low"]) <= 1e-9 and abs(high - s["high"]) <= 1e-9, (where, low, high, s)
                 checked += 1
     assert checked >= 60  # 3 files with a reference section, 5 scenarios each, up to 5 rates
+
+
+def test_welch_is_scipys_and_reproduces_the_closed_form_on_the_committed_runs():
+    def closed_form(a, b):  # how scripts/compare_runs.py computed it before scipy did
+        va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+        dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+        from scipy import stats
+
+        return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, dof) * math.sqrt(va + vb))
+
+    path = os.path.join(ROOT, "results", "eval", "v2", "eval.json")
+    if not os.path.exists(path):
+        pytest.skip("needs the committed results/ (a git clone, not the sdist)")
+    with open(path) as f:
+        results = json.load(f)["results"]
+    checked = 0
+    for scenario, algos in results.items():
+        for other in ("td3", "sac"):
+            for m in ("goal_rate", "collision_rate", "spl"):
+                a, b = (np.asarray(algos[x]["per_seed"][m], np.float64) for x in ("tao_td3", other))
+                got, want = statistics.welch(a, b), closed_form(a, b)
+                assert abs(got[0] - want[0]) <= 1e-12 and abs(got[1] - want[1]) <= 1e-9, (scenario, other, m, got, want)
+                checked += 1
+    assert checked == 5 * 2 * 3
+    assert statistics.welch([0.5, 0.5], [0.7, 0.7]) == (pytest.approx(0.2), 0.0)  # constant: no spread

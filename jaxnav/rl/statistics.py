@@ -87,6 +87,19 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     return (0.0 if k == 0 else float(ci.low)), (1.0 if k == n else float(ci.high))
 
 
+def welch(a, b) -> tuple[float, float]:
+    """B − A from two sets of per-seed values (n_a,), (n_b,) -> (mean of b − mean of a, the
+    half-width of its 95% Welch interval: scipy's `ttest_ind(b, a, equal_var=False)
+    .confidence_interval()`, the t quantile at Welch's degrees of freedom); half-width 0 when both
+    sets are constant, NaN where a value is."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    diff = float(b.mean() - a.mean())
+    if a.var() == 0 and b.var() == 0:
+        return diff, 0.0
+    ci = stats.ttest_ind(b, a, equal_var=False).confidence_interval(0.95)
+    return diff, float((ci.high - ci.low) / 2)
+
+
 def episode_summary(per_episode: dict, dt: float, plans: dict | None = None) -> dict:
     """Metrics of one set of episodes (arrays (E,); e.g. the reference's, which has no seeds), each
     as {mean, low, high, n}: the rates with Wilson 95% intervals (n: the episodes counted), the
