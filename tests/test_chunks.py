@@ -1,8 +1,7 @@
 """A run's results do not depend on how many episodes (and evaluations) one compiled program holds."""
 import os
 
-import jax
-import numpy as np
+import chex
 import pytest
 from test_training import MACHINERY_ENV, TINY
 
@@ -46,7 +45,7 @@ def test_evaluations_inside_the_program_give_the_same_run_whatever_the_chunk(tmp
     assert ref[1].count("\n") == 1 + 4 * 2  # header + 4 evaluations x 2 seeds
     for name in ("one_program", "resumed"):
         assert outputs[name][1:] == ref[1:], name
-        jax.tree.map(np.testing.assert_array_equal, outputs[name][0], ref[0])
+        chex.assert_trees_all_equal(outputs[name][0], ref[0])  # bit for bit, leaf by leaf, with the same structure
     assert [RunConfig(eval_every=e).chunk_size for e in (100, 300, 2000)] == [1000, 900, 2000]
     with pytest.raises(ValueError, match=r"chunk_episodes must be a positive multiple of eval_every \(100\), got 250"):
         RunConfig(chunk_episodes=250).validate()

@@ -4,6 +4,7 @@ episode, and an exported policy acts as rejax's own deterministic actor does."""
 import csv
 import os
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -41,8 +42,8 @@ def test_a_resumed_run_equals_the_uninterrupted_one(runner, uninterrupted, tmp_p
     with open(tmp_path / "curve.csv", "a") as f:
         f.write("0,999999999,1,0.5,0.5,0.0,1.0,1.0\n")  # a row written after the checkpoint, then a stop
     resumed = pt.train(tiny(), str(tmp_path), log=lambda *_: None, runner=runner)
-    for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(resumed)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # rejax makes a new state class per init, so the trees' leaves are compared, bit for bit
+    chex.assert_trees_all_equal(jax.tree.leaves(whole), jax.tree.leaves(resumed))
     with open(os.path.join(out, "curve.csv")) as f, open(tmp_path / "curve.csv") as g:
         assert f.read() == g.read()
     assert sorted(p for p in os.listdir(tmp_path) if p.startswith("policy_")) == ["policy_131072", "policy_65536"]
