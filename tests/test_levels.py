@@ -53,6 +53,8 @@ def test_save_and_load_round_trip(saved):
     assert levels.num_levels(levels.take(got, slice(1, 3))) == 2
 
 
+@pytest.mark.skipif(not os.path.isdir(os.path.join(ROOT, "results")),
+                    reason="needs the committed results/ (a git clone, not the sdist)")
 def test_committed_benchmark_levels_are_seed_0_of_every_v1_scenario(saved):
     env, params, _, _ = saved
     for name in jaxnav.scenario_names("v1"):

@@ -66,6 +66,8 @@ def test_wilson_intervals_and_the_single_run_summary():
     np.testing.assert_allclose([s["spl"]["low"], s["spl"]["high"]], [0.6 - half, 0.6 + half])
 
 
+@pytest.mark.skipif(not os.path.isdir(os.path.join(ROOT, "results")),
+                    reason="needs the committed results/ (a git clone, not the sdist)")
 def test_wilson_reproduces_every_committed_reference_interval():
     # The committed reference rows were written by the closed-form interval before scipy computed
     # it; each rate's low and high must come back from its mean and n alone (k = mean * n).
@@ -86,6 +88,8 @@ def test_wilson_reproduces_every_committed_reference_interval():
     assert checked >= 60  # 3 files with a reference section, 5 scenarios each, up to 5 rates
 
 
+@pytest.mark.skipif(not os.path.isdir(os.path.join(ROOT, "results")),
+                    reason="needs the committed results/ (a git clone, not the sdist)")
 def test_welch_is_scipys_and_reproduces_the_closed_form_on_the_committed_runs():
     def closed_form(a, b):  # how scripts/compare_runs.py computed it before scipy did
         va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
@@ -95,8 +99,6 @@ def test_welch_is_scipys_and_reproduces_the_closed_form_on_the_committed_runs():
         return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, dof) * math.sqrt(va + vb))
 
     path = os.path.join(ROOT, "results", "eval", "v2", "eval.json")
-    if not os.path.exists(path):
-        pytest.skip("needs the committed results/ (a git clone, not the sdist)")
     with open(path) as f:
         results = json.load(f)["results"]
     checked = 0
