@@ -106,9 +106,30 @@ class EnvParams:
 
 
 class NavEnv:
-    """The navigation environment; holds only static things: the world version (how obstacles are
-    made, `jaxnav.env.worlds`) and the sizes that fix array shapes. `max_vertices=None` takes the
-    world's cap (v0: 10, v1: 16)."""
+    """A UAV with unicycle kinematics flies to a goal in an L x L map of random irregular polygons,
+    some moving, sensing them only through a rangefinder over its front half-plane (the paper's
+    world; docs/env_card.md is this card with every value).
+
+    - **Observation** `(3 + beam_groups,)` float32 in [0, 1]: `min(d / L, 1)` (distance to the
+      goal), `(cos ψ + 1) / 2`, `(sin ψ + 1) / 2` (bearing of the goal relative to the heading),
+      then per group of `num_beams / beam_groups` adjacent beams, right to left, its shortest noisy
+      reading over `max_range`.
+    - **Action** `(2,)` in [-1, 1], clipped: forward speed `v = (a0 + 1) / 2 * max_speed`, yaw rate
+      `ω = a1 * max_yaw_rate`, integrated over `dt`.
+    - **Reward** (eq. 5): `+terminal_reward` at the goal, `-terminal_reward` on a collision, else
+      `alpha * v - beta * |ω| - lam * max(proximity_threshold - c, 0)`, c the shortest group
+      reading in metres.
+    - **Termination**: a collision (the disk of `uav_radius` touches an obstacle along the step's
+      segment, or leaves the map) or the goal (within `goal_radius`, no collision). **Truncation**
+      at `max_steps_in_episode`. `step` auto-resets (only the finished envs under `vmap`) and puts
+      the ended episode's last observation in `info["final_observation"]`.
+    - **State** `EnvState`: UAV pose, goal, the obstacles (centres, vertex offsets, counts,
+      active and dynamic masks, velocities), the step count and the previous position.
+
+    The instance holds only static things: the world version (how obstacles are made,
+    `jaxnav.env.worlds`) and the sizes that fix array shapes; everything else is `EnvParams`, so
+    one env (one compiled program) serves every scenario of its world. `max_vertices=None` takes
+    the world's cap (v0: 10, v1 and v2: 16)."""
 
     def __init__(
         self,
