@@ -1,8 +1,7 @@
 """Train TAO-TD3, TD3 or SAC, all seeds at once:  python train.py --seeds 10
 
-Every hyperparameter is a flag with the paper's value as its default (see --help).
-A sweep trains a grid of continuous settings times the seeds in one program:
-    python train.py --algo td3 --seeds 2 --sweep actor_lr=1e-4,3e-4 critic_lr=1e-4,3e-4
+A thin wrapper of `jaxnav.cli.train` (also installed as `jaxnav-train`), whose docstring is the
+`--help` text.
 """
 import sys
 
