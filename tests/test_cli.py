@@ -22,7 +22,10 @@ def test_the_console_scripts_run_the_cli_mains():
 @pytest.mark.parametrize("script,module", [("eval.py", evaluate), ("train.py", train)])
 def test_the_top_level_commands_are_thin_wrappers_with_the_help_text(script, module):
     tree = ast.parse(open(os.path.join(ROOT, script)).read())
-    assert ast.get_docstring(tree, clean=False) == module.__doc__  # argparse's description: the same --help
+    doc = ast.get_docstring(tree, clean=False)
+    # The help text is the module's docstring (argparse's description); the wrapper's opens with
+    # the same usage line and names the module instead of repeating the rest.
+    assert doc.splitlines()[0] == module.__doc__.splitlines()[0] and f"`{module.__name__}`" in doc
     imports = [n for n in tree.body if isinstance(n, ast.ImportFrom)]
     assert [(n.module, [a.name for a in n.names]) for n in imports] == [(module.__name__, ["main"])]
     assert len(tree.body) <= 4  # docstring, import sys, the import of main, the __main__ guard

@@ -33,3 +33,11 @@ def test_rejax_ppo_prints_its_goal_rate(tmp_path):
     pytest.importorskip("rejax")
     text = run_example("rejax_ppo.py", tmp_path, "--steps", "32768", "--episodes", "8")
     assert "rejax PPO, 32,768 steps on training-v2: goal rate" in text
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir(os.path.join(os.path.dirname(EXAMPLES), "..", "results", "policies")),
+                    reason="needs the committed results/ (a git clone, not the sdist)")
+def test_shipped_policy_loads_and_evaluates_from_python(tmp_path):
+    text = run_example("shipped_policy.py", tmp_path, "--episodes", "4", "--seeds", "2", "--env", "training-v2")
+    assert "tao_td3 on training-v2, 4 episodes: goal_rate" in text and "(2 seeds)" in text
