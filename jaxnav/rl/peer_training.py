@@ -296,11 +296,13 @@ def _drop_after(path: str, steps: int) -> None:
     with open(path, newline="") as f:
         rows = [r for r in csv.DictReader(f) if None not in r.values() and "" not in r.values()]
     kept = [r for r in rows if int(r["env_steps"]) <= steps]
+    if not kept:  # nothing before the checkpoint: start the file afresh, header included
+        os.remove(path)
+        return
     with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else [])
-        if rows:
-            writer.writeheader()
-            writer.writerows(kept)
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(kept)
 
 
 def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None, runner: Runner | None = None):
