@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.metadata
 import json
 import os
 import time
@@ -44,11 +45,13 @@ AGENTS = {
 }
 
 # The settings that differ from rejax 0.1.3's defaults, and why (every other setting is rejax's
-# default, recorded in config.json as `rejax_settings`).
+# default, recorded in config.json as `rejax_settings`). PPO's four batch settings are those of
+# issue 38's one-seed trial (0.915 goal on training-v2 after 20M steps, 9.1 min), taken as they
+# were, not tuned here.
 PPO_SETTINGS = {
-    "num_envs": 256,  # rejax: 64. More environments per update keep both cores busy (the env is cheap per step)
+    "num_envs": 256,  # rejax: 64. The trial's; many cheap env steps per update
     "num_steps": 128,  # rejax: 64. 256 x 128 = 32,768 steps per update
-    "num_epochs": 4,  # rejax: 8. Halves the update cost per environment step at 4x the batch
+    "num_epochs": 4,  # rejax: 8. The trial's; fewer passes over a 4x larger batch
     "num_minibatches": 8,  # rejax: 16. 4,096 transitions a minibatch
     "learning_rate": 3e-4,  # rejax's default, stated
     "normalize_observations": True,  # rejax: False. Beam ranges and the goal distance differ in scale
@@ -183,16 +186,16 @@ def make_env(config: PeerConfig):
     return EpisodeStatistics(env), params
 
 
-def make_algo(config: PeerConfig, total_steps: int | None = None):
-    """The rejax algorithm of `config`, training `total_steps` (default: one chunk) per call of
-    its `train`, evaluating (reading the episode totals) every `log_every` steps."""
+def make_algo(config: PeerConfig):
+    """The rejax algorithm of `config`, training one chunk per call of its `train` and reading the
+    episode totals (its "evaluation") every `log_every` steps."""
     env, params = make_env(config)
     settings = config.settings()
     kwargs = settings.pop("agent_kwargs")
     kwargs["hidden_layer_sizes"] = tuple(kwargs["hidden_layer_sizes"])
     lstm_size = kwargs.pop("lstm_size", None)
     cls = getattr(rejax, AGENTS[config.agent][0])
-    algo = cls.create(env=env, env_params=params, total_timesteps=total_steps or config.chunk_steps,
+    algo = cls.create(env=env, env_params=params, total_timesteps=config.chunk_steps,
                       eval_freq=config.log_every, skip_initial_evaluation=True, agent_kwargs=kwargs, **settings)
     if AGENTS[config.agent][1] == "tao_gaussian":  # rejax keeps its modules as fields, replaceable
         sizes = kwargs["hidden_layer_sizes"]
@@ -201,8 +204,9 @@ def make_algo(config: PeerConfig, total_steps: int | None = None):
 
 
 def _totals(env_state):
-    """Episode totals summed over the vectorised envs (`EpisodeStatistics`'s state is outermost)."""
-    return jax.tree.map(lambda x: x.sum(0), dataclasses.asdict(env_state.totals))
+    """Episode totals summed over the vectorised envs, their last axis (`EpisodeStatistics`'s
+    state is outermost): (num_envs,) inside a seed's program, (S, num_envs) for a stacked state."""
+    return jax.tree.map(lambda x: x.sum(-1), dataclasses.asdict(env_state.totals))
 
 
 def rejax_settings(algo) -> dict:
@@ -251,7 +255,7 @@ def export(path: str, config: PeerConfig, ts, steps: int, meta: dict | None = No
     stacked = {"actor": host[0], "obs_mean": np.asarray(host[1]), "obs_var": np.asarray(host[2])}
     peers.save_policies(path, spec, stacked, {"env": config.env, "world": scenarios.split_name(config.env)[1],
                                               "env_steps": steps, "seeds": config.seeds,
-                                              "library": f"rejax {getattr(rejax, '__version__', '0.1.3')}",
+                                              "library": f"rejax {importlib.metadata.version('rejax')}",
                                               **(meta or {})})
 
 
@@ -328,7 +332,7 @@ def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None
     steps = int(np.asarray(ts.global_step)[0])
     for name in ("curve.csv", "chunks.csv"):
         _drop_after(os.path.join(out, name), steps)
-    before = None if steps == 0 else {k: np.asarray(v) for k, v in jax.device_get(_totals_stacked(ts)).items()}
+    before = None if steps == 0 else {k: np.asarray(v) for k, v in jax.device_get(_totals(ts.env_state)).items()}
     wall = _last_wall(os.path.join(out, "chunks.csv"))
     done = 0
     while steps < config.total_steps and (stop_after is None or done < stop_after):
@@ -355,10 +359,6 @@ def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None
             log(f"exported {os.path.join(out, f'policy_{steps}')}")
         done += 1
     return ts
-
-
-def _totals_stacked(ts):
-    return jax.tree.map(lambda x: x.sum(1), dataclasses.asdict(ts.env_state.totals))
 
 
 def _last_wall(path: str) -> float:
