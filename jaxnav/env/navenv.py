@@ -298,7 +298,7 @@ class NavEnv:
         yaw = _wrap_angle(state.yaw + params.dt * w)
 
         key_walk, key_noise = jax.random.split(key)
-        centres, velocity = self._move_obstacles(key_walk, state, params)
+        centres, velocity = self.move_obstacles(key_walk, state, params)
         new = state.replace(pos=pos, yaw=yaw, centres=centres, velocity=velocity, time=state.time + 1,
                             prev_pos=state.pos)
 
@@ -323,8 +323,10 @@ class NavEnv:
         }
         return obs, new, reward.astype(jnp.float32), done, info
 
-    def _move_obstacles(self, key, state: EnvState, params: EnvParams):
-        """Random walk of the dynamic obstacles, velocity kept in the box, reflected at the map edge."""
+    def move_obstacles(self, key, state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+        """Random walk of the dynamic obstacles, velocity kept in the box, reflected at the map edge
+        -> centres (M, 2), velocity (M, 2) after the step. Reads only the obstacles, never the UAV: the
+        obstacles' future is a function of the step keys alone (`jaxnav.env.clairvoyant.forecast`)."""
         noise = params.dynamic_noise * jax.random.normal(threefry(key), state.velocity.shape)
         vel = jnp.clip(state.velocity + noise, -params.dynamic_speed, params.dynamic_speed)
         nxt = state.centres + params.dt * vel

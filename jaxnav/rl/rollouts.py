@@ -16,13 +16,14 @@ only each episode's outcome (`episode_metrics`). Their metrics and intervals are
 from __future__ import annotations
 
 import functools
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec
 
-from jaxnav.env import level_plans, reference
+from jaxnav.env import clairvoyant, level_plans, reference
 from jaxnav.env.levels import Level, num_levels
 from jaxnav.env.navenv import EnvParams, NavEnv
 from jaxnav.rl import agents, distributed, peers, tao
@@ -75,47 +76,77 @@ def _outcomes(goal, collision, length, path_length, ret) -> dict:
             "path_length": path_length, "return": ret}
 
 
+class Actor(NamedTuple):
+    """A controller as the episode loops run it, one episode at a time (the loops vmap it):
+
+    - `init(obs0 (obs_dim,), state, episode ()) -> memory`: what it carries through an episode
+      (a pytree; e.g. the TAO window), from the reset observation, state and episode index;
+    - `act(memory, state, key (2,), episode ()) -> (action (2,), memory)`;
+    - `observe(memory, obs (obs_dim,)) -> memory`, after each step.
+
+    A learned policy reads only its memory (`window_actor`); a reference reads the state, and with
+    the episode index, what it was told of that episode beforehand (its plan, its forecast)."""
+
+    init: Callable
+    act: Callable
+    observe: Callable
+
+
+def window_actor(policy, history: int) -> Actor:
+    """The actor of a policy on the window of its last `history` observations (`tao.WindowPolicy`
+    or `policy(window, key) -> action`): its memory is the window of rows (`tao.init_window`)."""
+    policy = tao.as_window_policy(policy)
+    return Actor(init=lambda obs0, state, episode: tao.init_window(policy.row(obs0), history),
+                 act=lambda window, state, key, episode: (policy.act(window, key), window),
+                 observe=lambda window, obs: tao.push_window(window, policy.row(obs)))
+
+
+def state_actor(act: Callable) -> Actor:
+    """The memory-less actor of `act(state, key, episode) -> action`."""
+    return Actor(init=lambda obs0, state, episode: (), act=lambda memory, state, key, episode: (
+        act(state, key, episode), memory), observe=lambda memory, obs: memory)
+
+
 def stream_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, history: int,
                     slots: int, levels: Level | None = None) -> dict:
     """The episodes of `keys` (E, 2), `slots` at a time, each slot starting the next episode as
     soon as its own ends -> per-episode metrics (see `episode_metrics`), arrays (E,). With
     `levels` (E,), episode i starts from `levels[i]` (`NavEnv.reset_to_level`) instead of its
-    key's reset; the key still drives its steps. `policy` as in `rollouts`.
+    key's reset; the key still drives its steps. `policy` as in `rollouts`, or an `Actor`
+    (`history` is then unused).
 
     Same episodes, key for key, as `rollouts` (tested), but a batch of episodes no longer waits
     for its slowest one: the loop runs about sum(lengths) / slots steps (plus one tail) instead
     of max_steps_in_episode per batch, and keeps no per-step buffers. Every episode's start (map sampling)
     is computed once up front, `slots` at a time; a slot that frees up gathers the next one.
     """
-    E = keys.shape[0]
-    S = min(slots, E)
-    policy = tao.as_window_policy(policy)
+    S = min(slots, keys.shape[0])
+    actor = policy if isinstance(policy, Actor) else window_actor(policy, history)
+    return stream_actor(env, params, actor, keys, episode_starts(env, params, keys, S, levels), S)
+
+
+def episode_starts(env: NavEnv, params: EnvParams, keys: jax.Array, batch: int, levels: Level | None = None):
+    """(obs0, state) of every episode of `keys` (E, 2), `batch` at a time -> pytree with a leading (E,)
+    axis: the reset of each key's first half (as `rollouts` splits it), or of `levels[i]` when given."""
     if levels is None:
-        reset_keys = jax.vmap(jax.random.split)(keys)[:, 0]  # as `rollouts`: the key's first half resets
-        starts = jax.lax.map(lambda k: env.reset_env(k, params), reset_keys, batch_size=S)  # (E, ...)
-    else:
-        starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=S)
-    rows = jax.vmap(policy.row)
-    return _stream_slots(
-        env, params, keys, starts, S,
-        lambda obs0: dict(window=jax.vmap(lambda r: tao.init_window(r, history))(rows(obs0))),
-        lambda slot, keys: jax.vmap(policy.act)(slot["window"], keys),
-        lambda slot, obs: dict(window=jax.vmap(tao.push_window)(slot["window"], rows(obs))))
+        reset_keys = jax.vmap(jax.random.split)(keys)[:, 0]
+        return jax.lax.map(lambda k: env.reset_env(k, params), reset_keys, batch_size=batch)
+    return jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=batch)
 
 
-def _stream_slots(env, params, keys, starts, slots: int, memory, act, remember) -> dict:
-    """The slot loop of `stream_episodes` for any actor: episodes of `keys` (E, 2) from `starts`
-    ((obs, state) of each, (E, ...)), `slots` at a time, each slot starting the next episode as
-    soon as its own ends -> per-episode metrics, arrays (E,).
-    memory(obs0 (S, obs_dim)) -> what a slot carries besides its state (a dict, (S, ...));
-    act(slot, keys (S, 2)) -> actions (S, 2), slot holding state, idx and memory's fields;
-    remember(slot, obs (S, obs_dim)) -> those fields after a step."""
+def stream_actor(env: NavEnv, params: EnvParams, actor: Actor, keys: jax.Array, starts, slots: int) -> dict:
+    """The slot loop of `stream_episodes` for any `Actor`: episodes of `keys` (E, 2) from `starts`
+    ((obs, state) of each, (E, ...), `episode_starts`), `slots` at a time, each slot starting the
+    next episode as soon as its own ends -> per-episode metrics, arrays (E,). Each step splits the
+    slot's chain key in three as `rollouts` does: the next chain key, the actor's, the step's."""
     E, S = keys.shape[0], slots
     split = jax.vmap(jax.random.split)(keys)  # (E, 2, 2): reset key, step-chain key (as `rollouts`)
+    init, act, observe = jax.vmap(actor.init), jax.vmap(actor.act), jax.vmap(actor.observe)
 
     def start(idx):  # (S,) episode indices -> fresh slots
-        obs0, state = jax.tree.map(lambda a: a[jnp.minimum(idx, E - 1)], starts)
-        return dict(state=state, **memory(obs0), key=split[jnp.minimum(idx, E - 1), 1], idx=idx,
+        episode = jnp.minimum(idx, E - 1)
+        obs0, state = jax.tree.map(lambda a: a[episode], starts)
+        return dict(state=state, memory=init(obs0, state, episode), key=split[episode, 1], idx=idx,
                     length=jnp.zeros(S, jnp.int32), ret=jnp.zeros(S), path=jnp.zeros(S))
 
     out = dict(goal=jnp.zeros(E + 1, bool), collision=jnp.zeros(E + 1, bool),
@@ -124,7 +155,7 @@ def _stream_slots(env, params, keys, starts, slots: int, memory, act, remember) 
     def step(carry):
         slot, out, next_idx = carry
         chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2)
-        action = act(slot, chain[:, 1])
+        action, memory = act(slot["memory"], slot["state"], chain[:, 1], jnp.minimum(slot["idx"], E - 1))
         obs, new, reward, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
             chain[:, 2], slot["state"], action, params)
         length, ret = slot["length"] + 1, slot["ret"] + reward
@@ -137,7 +168,8 @@ def _stream_slots(env, params, keys, starts, slots: int, memory, act, remember) 
                    ret=out["ret"].at[dest].set(ret))
         # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
         idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
-        going = dict(state=new, **remember(slot, obs), key=chain[:, 0], idx=idx, length=length, ret=ret, path=path)
+        going = dict(state=new, memory=observe(memory, obs), key=chain[:, 0], idx=idx, length=length, ret=ret,
+                     path=path)
         pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
         return jax.tree.map(pick, start(idx), going), out, next_idx + jnp.sum(ended)
 
@@ -200,11 +232,7 @@ def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: 
     per-episode metrics, arrays (E,) (as `stream_episodes`), plus `margin` and `start_cost` of its
     plans. The same episodes as `evaluate`'s, key for key: level i (default `episode_levels` of
     the keys) and the step keys of key i (dynamic obstacles). Not a learned policy and no seeds."""
-    if levels is None:
-        levels = episode_levels(env, params, keys)
-    elif num_levels(levels) != keys.shape[0]:
-        raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
-    plans = level_plans.reference_plans(params, levels) if plans is None else plans
+    levels, plans = _levels_and_plans(env, params, keys, levels, plans)
     out = _stream_reference(env, params, keys, levels, jax.tree.map(jnp.asarray, plans), min(slots, keys.shape[0]))
     out = {k: np.asarray(v) for k, v in out.items()}
     out.update(margin=np.asarray(plans.margin), start_cost=np.asarray(plans.start_cost))
@@ -213,11 +241,61 @@ def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: 
 
 @functools.partial(jax.jit, static_argnames=("env", "slots"))
 def _stream_reference(env, params, keys, levels, plans, slots):
-    """`stream_episodes` for the reference: each slot acts on its state and reads its level's
-    plan by index."""
-    E = keys.shape[0]
-    starts = jax.lax.map(lambda lv: env.reset_to_level(lv, params), levels, batch_size=slots)
-    act = jax.vmap(lambda state, i: reference.act(plans, state, params, index=i))
-    return _stream_slots(env, params, keys, starts, slots, lambda obs0: {},
-                         lambda slot, keys: act(slot["state"], jnp.minimum(slot["idx"], E - 1)),
-                         lambda slot, obs: {})
+    """`stream_actor` for the reference: each slot acts on its state and reads its level's plan by index."""
+    actor = state_actor(lambda state, key, episode: reference.act(plans, state, params, index=episode))
+    return stream_actor(env, params, actor, keys, episode_starts(env, params, keys, slots, levels), slots)
+
+
+def evaluate_clairvoyant(env: NavEnv, params: EnvParams, keys: jax.Array, levels: Level | None = None,
+                         slots: int = 250, plans: reference.Plan | None = None) -> dict:
+    """The clairvoyant reference (`jaxnav.env.clairvoyant`: the map-aware reference's plan and the
+    moving obstacles' future) on the episodes of `keys` (E, 2) -> per-episode metrics, arrays (E,),
+    as `evaluate_reference`: the same levels and step keys, so the same obstacle motion."""
+    levels, plans = _levels_and_plans(env, params, keys, levels, plans)
+    out = _stream_clairvoyant(env, params, keys, levels, jax.tree.map(jnp.asarray, plans), min(slots, keys.shape[0]),
+                              int(params.max_steps_in_episode))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+@functools.partial(jax.jit, static_argnames=("env", "slots", "steps"))
+def _stream_clairvoyant(env, params, keys, levels, plans, slots, steps):
+    """`stream_actor` for the clairvoyant: every episode's obstacle future (`steps` + HORIZON steps,
+    steps = the time limit) is forecast up front; each slot reads its episode's by index."""
+    starts = episode_starts(env, params, keys, slots, levels)
+    chains = jax.vmap(jax.random.split)(keys)[:, 1]
+    H = clairvoyant.HORIZON
+    futures = jax.lax.map(lambda c: clairvoyant.forecast(env, params, c[0], c[1], steps + H),
+                          (starts[1], chains), batch_size=slots)  # (E, T + H, M, 2)
+
+    def act(memory, state, key, episode):
+        future = jax.lax.dynamic_slice_in_dim(futures[episode], state.time, H)
+        plan = jax.tree.map(lambda a: a[episode], plans)
+        return clairvoyant.act(plan, state, future, memory, key, params)
+
+    actor = Actor(init=lambda obs0, state, episode: clairvoyant.initial_memory(), act=act,
+                  observe=lambda memory, obs: memory)
+    return stream_actor(env, params, actor, keys, starts, slots)
+
+
+def evaluate_holding_still(env: NavEnv, params: EnvParams, keys: jax.Array, levels: Level | None = None,
+                           slots: int = 500) -> dict:
+    """A UAV that holds still (v = 0, ω = 0) on the episodes of `keys` (E, 2) -> per-episode
+    metrics, arrays (E,): on static obstacles a timeout, among moving ones a collision exactly
+    when an obstacle runs into it before the time limit."""
+    if levels is None:
+        levels = episode_levels(env, params, keys)
+    return {k: np.asarray(v) for k, v in _stream_holding(env, params, keys, levels, min(slots, keys.shape[0])).items()}
+
+
+@functools.partial(jax.jit, static_argnames=("env", "slots"))
+def _stream_holding(env, params, keys, levels, slots):
+    actor = state_actor(lambda state, key, episode: jnp.array([-1.0, 0.0]))
+    return stream_actor(env, params, actor, keys, episode_starts(env, params, keys, slots, levels), slots)
+
+
+def _levels_and_plans(env, params, keys, levels, plans):
+    if levels is None:
+        levels = episode_levels(env, params, keys)
+    elif num_levels(levels) != keys.shape[0]:
+        raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
+    return levels, level_plans.reference_plans(params, levels) if plans is None else plans
