@@ -85,3 +85,33 @@ def test_on_static_maps_it_does_at_least_as_well_as_the_map_aware_reference_and_
     again = rollouts.evaluate_clairvoyant(ENV, params, keys[:9], slots=3)
     for k in ("goal", "collision", "length", "ret"):
         np.testing.assert_array_equal(again[k], clair[k][:9], err_msg=k)
+
+
+@pytest.mark.slow
+def test_eval_cli_reports_the_ceiling_on_dynamic_scenarios_only(tmp_path):
+    import json
+
+    from jaxnav.cli import evaluate as eval_cli
+    from jaxnav.rl import agents, policies
+
+    hp = agents.HParams(algorithm="td3")
+    stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(
+        jax.random.split(jax.random.PRNGKey(0), 2))
+    policies.save_policies(str(tmp_path / "pol" / "td3"), stacked, {}, "td3", meta={"world": "v2"})
+    assert eval_cli.main(["--episodes", "6", "--env", "static1-v2", "dynamic-v2", "--algos", "td3", "--policies",
+                          str(tmp_path / "pol"), "--out", str(tmp_path / "out"), "--clairvoyant"]) == 0
+    report = json.loads((tmp_path / "out" / "eval.json").read_text())
+    assert set(report["avoidable"]) == {"dynamic-v2"} == set(report["clairvoyant"])  # static1 has nothing moving
+    share = report["avoidable"]["dynamic-v2"]["share"]
+    proven = report["avoidable"]["dynamic-v2"]["proven_by"]
+    assert set(proven) == {"clairvoyant", "reference", "holding_still", "td3"} and share["n"] == 6
+    assert max(proven.values()) <= share["avoidable"] <= sum(proven.values())
+    clair = report["clairvoyant"]["dynamic-v2"]["summary"]
+    assert proven["clairvoyant"] == round(6 * (1 - clair["collision_rate"]["mean"]))
+    assert report["clairvoyant"]["dynamic-v2"]["settings"]["HORIZON"] == clairvoyant.HORIZON
+    among = report["avoidable"]["dynamic-v2"]["among"]
+    assert len(among["td3"]["per_seed"]["goal_rate"]) == 2 and among["clairvoyant"]["goal_rate"]["n"] == share["avoidable"]
+    rows = (tmp_path / "out" / "eval.csv").read_text().splitlines()
+    assert sum(r.startswith("dynamic-v2,clairvoyant,") for r in rows) == 1
+    assert sum(r.startswith("dynamic-v2,holding_still,") for r in rows) == 1
+    assert not any(r.startswith("static1-v2,clairvoyant,") for r in rows)

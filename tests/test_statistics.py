@@ -111,3 +111,25 @@ def test_welch_is_scipys_and_reproduces_the_closed_form_on_the_committed_runs():
                 checked += 1
     assert checked == 5 * 2 * 3
     assert statistics.welch([0.5, 0.5], [0.7, 0.7]) == (pytest.approx(0.2), 0.0)  # constant: no spread
+
+
+def test_proven_avoidable_is_the_union_of_survivals_and_rates_among_count_only_those_episodes():
+    survived = {"clairvoyant": np.array([1, 1, 0, 0, 0, 1], bool), "still": np.array([0, 1, 1, 0, 0, 0], bool),
+                "td3": np.array([0, 0, 0, 0, 0, 1], bool)}
+    got = statistics.proven_avoidable(survived)
+    np.testing.assert_array_equal(got["episodes"], [1, 1, 1, 0, 0, 1])
+    assert got["share"]["avoidable"] == 4 and got["share"]["n"] == 6 and got["share"]["mean"] == 4 / 6
+    assert (got["share"]["low"], got["share"]["high"]) == statistics.wilson(4, 6)
+    assert got["proven_by"] == {"clairvoyant": 3, "still": 2, "td3": 1}
+    assert got["proven_only_by"] == {"clairvoyant": 1, "still": 1, "td3": 0}  # td3's one is the clairvoyant's too
+    # Per seed (S, E): goal and collision among the 4 avoidable episodes only.
+    per = {"goal": np.array([[1, 0, 0, 1, 0, 1], [0, 0, 0, 0, 0, 0]], bool),
+           "collision": np.array([[0, 1, 1, 0, 1, 0], [1, 1, 1, 1, 1, 1]], bool)}
+    rates = statistics.rates_among(per, got["episodes"])
+    assert rates == {"goal_rate": [0.5, 0.0], "collision_rate": [0.5, 1.0]}
+    one = statistics.rates_among({k: v[0] for k, v in per.items()}, got["episodes"])  # no seeds: Wilson
+    assert one["goal_rate"]["mean"] == 0.5 and one["goal_rate"]["n"] == 4
+    assert (one["goal_rate"]["low"], one["goal_rate"]["high"]) == statistics.wilson(2, 4)
+    assert np.isnan(statistics.rates_among(per, np.zeros(6, bool))["goal_rate"][0])
+    with pytest.raises(ValueError, match="at least one controller"):
+        statistics.proven_avoidable({})

@@ -6,6 +6,9 @@ Each level is first planned on its static obstacles (jaxnav.env.planning): wheth
 (conservative: a level called closed may be open), its shortest path ℓ̂, hence SPL and the goal
 rate among the solvable episodes. A map-aware reference (jaxnav.env.reference: not learned, no
 sensor, blind to moving obstacles) flies the same episodes as its own row (--no-reference: not).
+`--clairvoyant` adds, on scenarios with moving obstacles, the clairvoyant reference (jaxnav.env.clairvoyant:
+the map and the obstacles' future known), a UAV holding still, the share of episodes proven
+avoidable (some controller survived them) and every row's rates among those.
 `--levels FILE ...` evaluates on the maps of level files (scripts/save_levels.py, results/levels/)
 instead, each file's scenario, with the per-step noise of --seed: a file saved with the same seed
 gives the numbers of the seeded run.
@@ -20,7 +23,7 @@ import os
 import sys
 
 import jaxnav
-from jaxnav.env import levels, reference, scenarios
+from jaxnav.env import clairvoyant, levels, reference, scenarios
 from jaxnav.rl import agents, distributed, evaluation, peers, policies, statistics, training
 
 training.use_every_core()  # before any jax computation
@@ -30,6 +33,8 @@ SHIPPED = os.path.join("results", "policies", SHIPPED_WORLD)  # in the git repos
 TABLE_PLANNING = ("spl", "goal_rate_solvable")  # printed; eval.json also has goal_rate_unsolvable
 REFERENCE_ALGO = "reference"  # its `algo` in eval.csv
 REFERENCE_LABEL = reference.NAME  # its row in the printed table
+CLAIRVOYANT_LABEL = clairvoyant.NAME
+HOLDING_LABEL = "holding still (v = 0, ω = 0)"
 
 
 def shipped_policies() -> str:
@@ -55,6 +60,7 @@ class Request:
     seed: int
     reference: bool
     level_sets: dict        # scenario -> (level file, levels), with --levels
+    clairvoyant: bool = False  # the ceiling among moving obstacles (--clairvoyant)
 
     def scenarios(self) -> list[str]:
         """Every scenario some policy is evaluated on, in order."""
@@ -165,6 +171,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default=os.path.join("results", "eval"), help="output folder")
     p.add_argument("--reference", action=argparse.BooleanOptionalAction, default=True,
                    help=f"also fly the map-aware reference on the same episodes: the row '{reference.NAME}'")
+    p.add_argument("--clairvoyant", action="store_true",
+                   help="on scenarios with moving obstacles, also fly the clairvoyant reference and a UAV holding "
+                        "still, and report the share of episodes proven avoidable and each row's rates among them "
+                        "(costs more than the policies' own evaluation)")
     distributed.add_arguments(p)
     return p.parse_args(argv)
 
@@ -205,7 +215,7 @@ def load_request(args: argparse.Namespace) -> Request:
     loaded = {a: policies.load_policies(d) for a, d in found.items()}
     targets = {a: policies.scenarios_for(env_names, meta) for a, (_, _, meta) in loaded.items()}
     return Request(policies=found, loaded=loaded, targets=targets, episodes=episodes, seed=args.seed,
-                   reference=args.reference, level_sets=level_sets)
+                   reference=args.reference, level_sets=level_sets, clairvoyant=args.clairvoyant)
 
 
 def evaluate_each_scenario(request: Request):
@@ -215,7 +225,8 @@ def evaluate_each_scenario(request: Request):
         lv = request.level_sets[name][1] if name in request.level_sets else None
         here = {a: v for a, v in request.loaded.items() if name in request.targets[a]}
         yield name, evaluation.evaluate_scenario(name, here, seed=request.seed, levels=lv, reference=request.reference,
-                                                 episodes=request.episodes if lv is None else None)
+                                                 episodes=request.episodes if lv is None else None,
+                                                 clairvoyant=request.clairvoyant)
 
 
 def new_report(request: Request) -> dict:
@@ -224,6 +235,8 @@ def new_report(request: Request) -> dict:
               "planning": {}}
     if request.reference:
         report["reference"] = {}
+    if request.clairvoyant:
+        report.update(clairvoyant={}, holding_still={}, avoidable={})
     if request.level_sets:
         report["levels"] = {name: path for name, (path, _) in request.level_sets.items()}
     return report
@@ -231,13 +244,14 @@ def new_report(request: Request) -> dict:
 
 def add_scenario(report: dict, name: str, scenario: dict) -> None:
     """One scenario's parts (`evaluation.evaluate_scenario`) into the report."""
-    for part in ("planning", "results", "reference"):
+    for part in ("planning", "results", "reference", "clairvoyant", "holding_still", "avoidable"):
         if part in scenario:
             report[part][name] = scenario[part]
 
 
 def _width(request: Request) -> int:
-    return max(8, len(REFERENCE_LABEL) if request.reference else 0, *(len(a) for a in request.loaded))
+    labels = [REFERENCE_LABEL] * request.reference + [CLAIRVOYANT_LABEL, HOLDING_LABEL] * request.clairvoyant
+    return max(8, *(len(a) for a in labels), *(len(a) for a in request.loaded))
 
 
 def print_header(request: Request) -> None:
@@ -263,15 +277,38 @@ def print_scenario(request: Request, name: str, scenario: dict) -> None:
         summary = result["summary"]
         cells = " ".join(f"{summary[m]['mean']:>10.3f} ±{summary[m]['ci95']:>7.3f}" for m in columns)
         print(f"{name:>12} {algo:>{width}} {summary['goal_rate']['n']:>5} {cells} {solvable_cell:>19}", flush=True)
-    if "reference" in scenario:
-        summary = scenario["reference"]["summary"]
+    def episodes_row(label, summary, note=""):  # a controller without seeds: Wilson intervals for rates
         cells = " ".join(f"{summary[m]['mean']:.3f} [{summary[m]['low']:.3f},{summary[m]['high']:.3f}]"
                          if m in statistics.RATES
                          else f"{summary[m]['mean']:>10.3f} ±{summary[m]['high'] - summary[m]['mean']:>7.3f}"
                          for m in columns)
+        print(f"{name:>12} {label:>{width}} {'-':>5} {cells} {solvable_cell:>19}{note}", flush=True)
+
+    if "reference" in scenario:
         blind = scenario["reference"]["blind_to_dynamic_obstacles"]
-        print(f"{name:>12} {REFERENCE_LABEL:>{width}} {'-':>5} {cells} {solvable_cell:>19}"
-              + ("  (blind to the moving obstacles)" if blind else ""), flush=True)
+        episodes_row(REFERENCE_LABEL, scenario["reference"]["summary"], "  (blind to the moving obstacles)" * blind)
+    if "avoidable" in scenario:
+        episodes_row(CLAIRVOYANT_LABEL, scenario["clairvoyant"]["summary"],
+                     f"  ({scenario['clairvoyant']['seconds']:.0f} s)")
+        episodes_row(HOLDING_LABEL, scenario["holding_still"]["summary"])
+        print_avoidable(name, scenario["avoidable"], width)
+
+
+def print_avoidable(name: str, avoidable: dict, width: int) -> None:
+    """The proven-avoidable share, and each row's goal and collision rates among those episodes."""
+    share = avoidable["share"]
+    print(f"{name:>12} proven avoidable: {share['avoidable']} of {share['n']} episodes, "
+          f"{share['mean']:.3f} [{share['low']:.3f},{share['high']:.3f}]; survived by "
+          + ", ".join(f"{c} {k}" for c, k in avoidable["proven_by"].items()), flush=True)
+    for row, rates in avoidable["among"].items():
+        label = {"clairvoyant": CLAIRVOYANT_LABEL, "reference": REFERENCE_LABEL}.get(row, row)
+        if "summary" in rates:  # a policy: mean ± 95% across seeds
+            cells = " ".join(f"{rates['summary'][m]['mean']:>10.3f} ±{rates['summary'][m]['ci95']:>7.3f}"
+                             for m in ("goal_rate", "collision_rate"))
+        else:
+            cells = " ".join(f"{rates[m]['mean']:.3f} [{rates[m]['low']:.3f},{rates[m]['high']:.3f}]"
+                             for m in ("goal_rate", "collision_rate"))
+        print(f"{name:>12} {label:>{width}} among avoidable: goal, collision {cells}", flush=True)
 
 
 def print_notes(request: Request) -> None:
@@ -279,6 +316,10 @@ def print_notes(request: Request) -> None:
     print("± is the 95% interval across seeds; [low,high] Wilson 95% intervals (the reference has no seeds; "
           "the solvable share is a property of the levels)")
     print(f"solvable: {share_note()}")
+    if request.clairvoyant:
+        print(f"{CLAIRVOYANT_LABEL}: sampling model-predictive control on the reference's plan with the moving "
+              "obstacles' true future (jaxnav.env.clairvoyant); not a learned policy")
+        print(f"proven avoidable: {evaluation.AVOIDABLE}")
     if request.reference:
         print(f"{REFERENCE_LABEL}: a planner-follower that knows the static map (jaxnav.env.reference); not a "
               "learned policy, no sensor; on dynamic-* it does not see the moving obstacles")
@@ -286,7 +327,8 @@ def print_notes(request: Request) -> None:
 
 def csv_rows(report: dict) -> list[dict]:
     """eval.csv's rows: one per scenario, policy and seed (a sweep's configuration in `config`),
-    and one per scenario for the reference (no seed)."""
+    and one per scenario for the reference, and with --clairvoyant the clairvoyant and holding
+    still (no seed)."""
     metrics = statistics.METRICS + statistics.PLANNING_METRICS
     swept = any(" " in a for a in report["policies"])
     rows = []
@@ -298,11 +340,13 @@ def csv_rows(report: dict) -> list[dict]:
                 config = {"config": algo.partition(" ")[2]} if swept else {}
                 rows.append({"env": name, "algo": policies.algorithm_of(algo), **config, "seed": s,
                              **{m: float(per_seed[m][s]) for m in metrics}, "solvable_share": share})
-        if name in report.get("reference", {}):
-            summary = report["reference"][name]["summary"]
-            config = {"config": ""} if swept else {}
-            rows.append({"env": name, "algo": REFERENCE_ALGO, **config, "seed": "",
-                         **{m: summary[m]["mean"] for m in metrics}, "solvable_share": share})
+        for part, algo in (("reference", REFERENCE_ALGO), ("clairvoyant", "clairvoyant"),
+                           ("holding_still", "holding_still")):
+            if name in report.get(part, {}):
+                summary = report[part][name]["summary"]
+                config = {"config": ""} if swept else {}
+                rows.append({"env": name, "algo": algo, **config, "seed": "",
+                             **{m: summary[m]["mean"] for m in metrics}, "solvable_share": share})
     return rows
 
 

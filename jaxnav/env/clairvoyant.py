@@ -32,6 +32,11 @@ segment crossing an edge): a step is at most ΔT·v̄ = 0.15 m long and an obsta
 new place, and a segment shorter than the sum of its end points' clearances crosses no edge (as in
 `reference`). `SAFETY` covers float32 rounding between these kinematics and the env's.
 
+The settings were chosen on 300 dynamic-v2 episodes of evaluation seed 1, never on the committed
+Monte Carlo's (seed 0): a horizon of 24 steps in 4 blocks with 6 turn lengths collided in 0.080 of
+them (0.090 without the turn-then-fly candidates), 36 steps in 6 blocks with 8 turn lengths in
+0.047 (2026-12-23).
+
 Everything is jittable and vmappable; the cost per step is SAMPLES x HORIZON clearance tests of a
 point against every obstacle (see docs/evaluation.md for its time per episode).
 """
@@ -42,14 +47,14 @@ import jax.numpy as jnp
 
 from jaxnav.env import geometry, planning, reference
 
-NAME = "clairvoyant reference (knows the map and the obstacles' future; not learned)"
-HORIZON = 24  # steps looked ahead (7.2 s; a moving obstacle covers up to 2 m) (ours)
+NAME = "clairvoyant (knows the future, not learned)"
+HORIZON = 36  # steps looked ahead (10.8 s; a moving obstacle covers up to 3 m) (ours)
 SAMPLES = 96  # action sequences scored per step (ours)
-BLOCKS = 4  # constant-action blocks per sequence (HORIZON / BLOCKS steps each) (ours)
+BLOCKS = 6  # constant-action blocks per sequence (HORIZON / BLOCKS steps each) (ours)
 SAFETY = 0.01  # m beyond the disk that every planned step keeps from obstacles and walls (ours)
 RISK = 2.0  # cost (m of path) per m that the closest approach to a moving obstacle falls short of ... (ours)
 RISK_RANGE = 0.3  # ... uav_radius + RISK_RANGE, m (ours)
-TURNS = 6  # turn lengths of the turn-then-fly candidates: 0, 2, .., 10 steps (up to 3 rad) (ours)
+TURNS = 8  # turn lengths of the turn-then-fly candidates: 0, 2, .., 14 steps (up to 4.2 rad) (ours)
 PERTURB = 0.3  # std of the perturbations of the kept sequence, in action units (ours)
 
 

@@ -136,6 +136,42 @@ def episode_summary(per_episode: dict, dt: float, plans: dict | None = None) -> 
     return out
 
 
+def proven_avoidable(survived: dict) -> dict:
+    """Which episodes some controller survived: `survived` maps each controller to (E,) bool (it
+    reached the goal, or the time limit without a collision) -> {"episodes": (E,) bool, the union;
+    "share": {mean, low, high (Wilson 95%), n, avoidable}; "proven_by": controller -> episodes it
+    survived; "proven_only_by": controller -> episodes no other controller survived}."""
+    names = list(survived)
+    if not names:
+        raise ValueError("proven_avoidable needs at least one controller")
+    stack = np.stack([np.asarray(survived[c], bool) for c in names])  # (C, E)
+    union = stack.any(axis=0)
+    k, n = int(union.sum()), int(union.size)
+    low, high = wilson(k, n)
+    others = [np.delete(stack, i, axis=0).any(axis=0) for i in range(len(names))]
+    return {"episodes": union, "share": {"mean": k / n if n else math.nan, "low": low, "high": high, "n": n,
+                                         "avoidable": k},
+            "proven_by": {c: int(stack[i].sum()) for i, c in enumerate(names)},
+            "proven_only_by": {c: int((stack[i] & ~others[i]).sum()) for i, c in enumerate(names)}}
+
+
+def rates_among(per_episode: dict, among) -> dict:
+    """Goal and collision rates over the episodes of `among` (E,) bool, from per-episode arrays
+    (E,) or (S, E) -> {"goal_rate", "collision_rate"}: with seeds, lists of S per-seed rates; without,
+    {mean, low, high, n} with Wilson 95% intervals. NaN when no episode is counted."""
+    among = np.asarray(among, bool)
+    k = int(among.sum())
+    out = {}
+    for m in ("goal", "collision"):
+        hits = np.sum(np.asarray(per_episode[m], bool) & among, axis=-1)
+        if np.ndim(hits):
+            out[f"{m}_rate"] = (hits / k if k else np.full(hits.shape, math.nan)).tolist()
+        else:
+            low, high = wilson(int(hits), k)
+            out[f"{m}_rate"] = {"mean": int(hits) / k if k else math.nan, "low": low, "high": high, "n": k}
+    return out
+
+
 def solvable_share(plans: dict) -> dict:
     """The share of the levels called solvable -> {mean, low, high (Wilson 95%), solvable, n}: a
     property of the levels, the same for every policy evaluated on them."""
