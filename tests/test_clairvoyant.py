@@ -110,7 +110,8 @@ def test_eval_cli_reports_the_ceiling_on_dynamic_scenarios_only(tmp_path):
     assert proven["clairvoyant"] == round(6 * (1 - clair["collision_rate"]["mean"]))
     assert report["clairvoyant"]["dynamic-v2"]["settings"]["HORIZON"] == clairvoyant.HORIZON
     among = report["avoidable"]["dynamic-v2"]["among"]
-    assert len(among["td3"]["per_seed"]["goal_rate"]) == 2 and among["clairvoyant"]["goal_rate"]["n"] == share["avoidable"]
+    assert len(among["td3"]["per_seed"]["goal_rate"]) == 2
+    assert among["clairvoyant"]["goal_rate"]["n"] == share["avoidable"]
     rows = (tmp_path / "out" / "eval.csv").read_text().splitlines()
     assert sum(r.startswith("dynamic-v2,clairvoyant,") for r in rows) == 1
     assert sum(r.startswith("dynamic-v2,holding_still,") for r in rows) == 1
