@@ -83,8 +83,10 @@ def test_on_static_maps_it_does_at_least_as_well_as_the_map_aware_reference_and_
     assert clair["length"][both].mean() <= 1.05 * ref["length"][both].mean()
     # Reproducible, and each episode's outcome is its own: other slot counts batch them otherwise.
     again = rollouts.evaluate_clairvoyant(ENV, params, keys[:9], slots=3)
-    for k in ("goal", "collision", "length", "return"):
+    for k in ("goal", "collision", "length"):
         np.testing.assert_array_equal(again[k], clair[k][:9], err_msg=k)
+    # The same flights; their summed rewards round differently in other batch shapes (float32).
+    np.testing.assert_allclose(again["return"], clair["return"][:9], rtol=1e-6)
 
 
 @pytest.mark.slow
