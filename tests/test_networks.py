@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.rl import networks
+from jaxnav.rl import kernels, networks
 
 B, H, D = 5, 6, 23
 
@@ -28,8 +28,8 @@ def test_shapes_paper_sizes():
     p = _init(bb, w)
     h = bb.apply(p, w)
     assert h.shape == (B, 64)
-    kernels = jax.tree_util.tree_map(jnp.shape, p["params"]["feature_mlp"])
-    assert kernels["Dense_0"]["kernel"] == (D, 128) and kernels["Dense_1"]["kernel"] == (128, 64)
+    shapes = jax.tree_util.tree_map(jnp.shape, p["params"]["feature_mlp"])
+    assert shapes["Dense_0"]["kernel"] == (D, 128) and shapes["Dense_1"]["kernel"] == (128, 64)
     ff = networks.Backbone(recurrent=False)
     assert ff.apply(_init(ff, w), w).shape == (B, 64)
     actor = networks.DeterministicActor()
@@ -175,7 +175,7 @@ def test_bf16_matmul_and_its_vjp_match_float32():
     kx, kw, kd = jax.random.split(jax.random.PRNGKey(3), 3)
     x, w = jax.random.normal(kx, (7, 33, 50)), jax.random.normal(kw, (50, 20))
     dy = jax.random.normal(kd, (7, 33, 20))
-    y, vjp = jax.vjp(networks.bf16_matmul, x, w)
+    y, vjp = jax.vjp(kernels.bf16_matmul, x, w)
     y32, vjp32 = jax.vjp(lambda x, w: x @ w, x, w)
     assert y.dtype == jnp.float32 and _rel(y, y32) < BF16_RTOL
     dx, dw = vjp(dy)
@@ -235,9 +235,9 @@ def test_lstm_vjp_is_exact_in_float32():
 
     assert jax.tree.structure(params) == jax.tree.structure(
         cell.init(jax.random.PRNGKey(0), (jnp.zeros((B, F)),) * 2, seq[:, 0]))
-    ours = lambda *a: jnp.sum(networks.lstm_final_state(*a, jnp.float32) * probe)
+    ours = lambda *a: jnp.sum(kernels.lstm_final_state(*a, jnp.float32) * probe)
     ref = lambda *a: jnp.sum(reference(*a) * probe)
-    np.testing.assert_allclose(networks.lstm_final_state(seq, wi, wh, b, jnp.float32), reference(seq, wi, wh, b),
+    np.testing.assert_allclose(kernels.lstm_final_state(seq, wi, wh, b, jnp.float32), reference(seq, wi, wh, b),
                                rtol=1e-5, atol=1e-6)
     for g, r in zip(jax.grad(ours, argnums=(0, 1, 2, 3))(seq, wi, wh, b),
                     jax.grad(ref, argnums=(0, 1, 2, 3))(seq, wi, wh, b)):

@@ -20,7 +20,7 @@ Every network input is a window ``(B, H, obs_dim)``, oldest row first (``jaxnav.
 
 Precision (``precision`` on every module, ``HParams.precision``): ``"float32"`` is plain flax
 (``nn.Dense``, ``nn.OptimizedLSTMCell``). ``"bfloat16"`` multiplies bf16 inputs with float32
-accumulation (``bf16_matmul``) in the forward products and the input-gradient products, where
+accumulation (``jaxnav.rl.kernels``) in the forward products and the input-gradient products, where
 this CPU's bf16 units are faster; parameters, activations, gate arithmetic and the weight
 gradients stay float32. The parameter tree is the same in both precisions, so a policy trained in
 one acts in the other.
@@ -31,65 +31,17 @@ Backbone sharing (which params feed which head) is handled in ``jaxnav.rl.agents
 from __future__ import annotations
 
 import math
-from functools import partial
 from typing import Optional, Sequence, Tuple
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from jaxnav.rl import kernels
+
 LOG_STD_MIN = math.log(1e-3)
 LOG_STD_MAX = 2.0
 PRECISIONS = ("float32", "bfloat16")
-
-
-@jax.custom_vjp
-def bf16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
-    """``x (..., in) @ w (in, out)`` with bf16 inputs and float32 accumulation -> float32.
-
-    The custom VJP picks each product's precision by what the CPU does fast (docs/performance.md, "Precision";
-    2-core Sapphire Rapids, jax 0.10.2): the input gradient ``dy @ w.T`` is bf16 like the forward
-    product, while the weight gradient ``x.T @ dy``, which contracts over the batch rows, is
-    slower in bf16 than in float32 in every layout tried, so it stays float32 (as exact as
-    float32 autodiff's)."""
-    return _bf16_dot(x, w.astype(jnp.bfloat16))
-
-
-def _bf16_dot(x, w_bf16):
-    return jax.lax.dot_general(x.astype(w_bf16.dtype), w_bf16, (((x.ndim - 1,), (0,)), ((), ())),
-                               preferred_element_type=jnp.float32)
-
-
-def _bf16_matmul_fwd(x, w):
-    w_bf16 = w.astype(jnp.bfloat16)
-    return _bf16_dot(x, w_bf16), (x, w_bf16)
-
-
-def _bf16_matmul_bwd(res, dy):
-    x, w_bf16 = res
-    return _bf16_dot_t(dy, w_bf16), _weight_grad(x, dy)
-
-
-def _bf16_dot_t(dy, w_bf16):
-    """``dy (..., out) @ w.T`` in bf16 with float32 accumulation (contracting both last axes)."""
-    return jax.lax.dot_general(dy.astype(w_bf16.dtype), w_bf16, (((dy.ndim - 1,), (1,)), ((), ())),
-                               preferred_element_type=jnp.float32)
-
-
-def _weight_grad(x, dy):
-    """``sum over rows of x (..., in) outer dy (..., out)`` -> ``(in, out)``, in float32."""
-    rows = tuple(range(x.ndim - 1))
-    return jax.lax.dot_general(x, dy, ((rows, rows), ((), ())))
-
-
-bf16_matmul.defvjp(_bf16_matmul_fwd, _bf16_matmul_bwd)
-
-
-def _bf16_dot_general(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
-    """``nn.Dense``'s ``dot_general`` hook: its one contraction, as ``bf16_matmul``."""
-    if dimension_numbers != (((lhs.ndim - 1,), (0,)), ((), ())):
-        raise NotImplementedError(f"bf16_matmul serves Dense's contraction only, got {dimension_numbers}")
-    return bf16_matmul(lhs, rhs)
 
 
 def check_precision(precision: str) -> str:
@@ -100,7 +52,7 @@ def check_precision(precision: str) -> str:
 
 def dense(width: int, precision: str = "float32", **kwargs) -> nn.Dense:
     """``nn.Dense`` (float32), or the same layer and parameters multiplying in bf16."""
-    hook = _bf16_dot_general if check_precision(precision) == "bfloat16" else None
+    hook = kernels.bf16_dot_general if check_precision(precision) == "bfloat16" else None
     return nn.Dense(width, dot_general=hook, **kwargs)
 
 
@@ -170,7 +122,7 @@ class BF16LSTM(nn.Module):
 
     The input projection of all H rows is one product before the loop (it does not depend on
     the carry); the loop multiplies only the carry by the recurrent kernel. Gates in float32;
-    the backward pass is ``lstm_final_state``'s."""
+    the backward pass is ``kernels.lstm_final_state``'s."""
 
     features: int
 
@@ -182,83 +134,7 @@ class BF16LSTM(nn.Module):
             for g in gates], axis=-1)
         wh, bh = zip(*(_GateKernel(self.features, True, orthogonal_init, name=f"h{g}")(self.features) for g in gates))
         wh, bh = jnp.concatenate(wh, axis=-1), jnp.concatenate(bh, axis=-1)
-        return lstm_final_state(seq, wi, wh, bh)
-
-
-@partial(jax.custom_vjp, nondiff_argnums=(4,))
-def lstm_final_state(seq: jax.Array, wi: jax.Array, wh: jax.Array, b: jax.Array, dtype=jnp.bfloat16) -> jax.Array:
-    """Final hidden state ``(B, F)`` of an LSTM (gates i, f, g, o; zero initial carry) over
-    ``seq (B, H, D)``, kernels ``wi (D, 4F)``, ``wh (F, 4F)``, bias ``b (4F,)``, multiplying in
-    ``dtype`` (default bf16) with float32 accumulation (``float32``: the VJP's math checked exactly).
-
-    A hand-written VJP, because autodiff of the step loop does three products per step in its
-    backward loop, each too small to keep the CPU busy. Here the backward loop does one
-    (``dz @ wh.T``, the only product the recurrence needs) and keeps every step's gate gradient
-    ``dz``; the weight and input gradients are then three large products over all H steps at
-    once."""
-    return _lstm_forward(seq, wi, wh, b, dtype)[0]
-
-
-def _lstm_forward(seq, wi, wh, b, dtype):
-    wh_bf16, wi_low = wh.astype(dtype), wi.astype(dtype)
-    F = wh.shape[0]
-    zero = jnp.zeros((seq.shape[0], F), jnp.float32)
-    if dtype == jnp.float32:
-        # flax's cell's own operations in its order, step by step, so that the forward pass (and
-        # acting) is nn.OptimizedLSTMCell's bit for bit
-        xs = jnp.swapaxes(seq, 0, 1)
-        pre = lambda h, x_t: (_bf16_dot(h, wh_bf16) + b) + _bf16_dot(x_t, wi_low)
-    else:
-        # the input projection of every step as one product before the loop
-        xs = jnp.swapaxes(_bf16_dot(seq, wi_low) + b, 0, 1)  # (H, B, 4F)
-        pre = lambda h, zx_t: zx_t + _bf16_dot(h, wh_bf16)
-
-    def step(carry, x_t):
-        c, h = carry
-        c_new, h_new, gates = _lstm_cell(pre(h, x_t), c)
-        return (c_new, h_new), (gates, h, c_new)
-
-    (_, h), saved = jax.lax.scan(step, (zero, zero), xs)
-    return h, saved, wh_bf16
-
-
-def _lstm_cell(z, c):
-    """Gate pre-activations ``z (B, 4F)`` (order i, f, g, o) and cell ``c (B, F)`` -> new cell,
-    new hidden state and the gates ``(B, 4F)``, in ``nn.OptimizedLSTMCell``'s arithmetic."""
-    F = c.shape[-1]
-    i, f, o = (jax.nn.sigmoid(z[:, k * F:(k + 1) * F]) for k in (0, 1, 3))
-    g = jnp.tanh(z[:, 2 * F:3 * F])
-    c_new = f * c + i * g
-    return c_new, o * jnp.tanh(c_new), jnp.concatenate([i, f, g, o], axis=-1)
-
-
-def _lstm_fwd(seq, wi, wh, b, dtype):
-    h, saved, wh_bf16 = _lstm_forward(seq, wi, wh, b, dtype)
-    return h, (seq, wi, wh_bf16, saved)
-
-
-def _lstm_bwd(dtype, res, dh):
-    seq, wi, wh_bf16, (gates, h_prev, c_now) = res  # gates (H, B, 4F); the rest (H, B, F)
-    c_prev = jnp.concatenate([jnp.zeros_like(c_now[:1]), c_now[:-1]])  # the carry each step started from
-    F = dh.shape[-1]
-
-    def step(carry, xs):
-        dh, dc = carry
-        act, c0, c1 = xs
-        i, f, g, o = (act[:, k * F:(k + 1) * F] for k in range(4))
-        tc = jnp.tanh(c1)
-        dc = dc + dh * o * (1.0 - tc * tc)
-        dz = jnp.concatenate([dc * g * i * (1.0 - i), dc * c0 * f * (1.0 - f), dc * i * (1.0 - g * g),
-                              dh * tc * o * (1.0 - o)], axis=-1)
-        return (_bf16_dot_t(dz, wh_bf16), dc * f), dz
-
-    _, dz = jax.lax.scan(step, (dh, jnp.zeros_like(dh)), (gates, c_prev, c_now), reverse=True)
-    dz_rows = jnp.swapaxes(dz, 0, 1)  # (B, H, 4F), as seq
-    dseq = _bf16_dot_t(dz_rows, wi.astype(dtype))
-    return dseq, _weight_grad(seq, dz_rows), _weight_grad(h_prev, dz), dz.sum((0, 1))
-
-
-lstm_final_state.defvjp(_lstm_fwd, _lstm_bwd)
+        return kernels.lstm_final_state(seq, wi, wh, bh)
 
 
 class Backbone(nn.Module):
@@ -322,7 +198,7 @@ def backbone_row(backbone: Backbone, variables: dict, obs: jax.Array) -> jax.Arr
     feature = mlp.apply({"params": p["feature_mlp"]}, obs[None])  # (1, feature), as a window row
     wi, _, b = lstm_kernels(p["lstm"])
     if backbone.precision == "bfloat16":
-        return (_bf16_dot(feature, wi.astype(jnp.bfloat16)) + b)[0]
+        return (kernels.bf16_dot(feature, wi.astype(jnp.bfloat16)) + b)[0]
     return jnp.dot(feature, wi)[0]
 
 
@@ -335,13 +211,13 @@ def backbone_from_rows(backbone: Backbone, variables: dict, rows: jax.Array) -> 
     _, wh, b = lstm_kernels(variables["params"]["lstm"])
     if backbone.precision == "bfloat16":
         wh_bf16 = wh.astype(jnp.bfloat16)
-        pre = lambda h, zx: zx + _bf16_dot(h, wh_bf16)
+        pre = lambda h, zx: zx + kernels.bf16_dot(h, wh_bf16)
     else:
         pre = lambda h, zx: (jnp.dot(h, wh) + b) + zx  # nn.OptimizedLSTMCell: (h Wh + b) + x Wi
 
     def step(carry, zx):
         c, h = carry
-        c, h, _ = _lstm_cell(pre(h, zx), c)
+        c, h, _ = kernels.lstm_cell(pre(h, zx), c)
         return (c, h), None
 
     zero = jnp.zeros(rows.shape[:1] + wh.shape[:1], jnp.float32)

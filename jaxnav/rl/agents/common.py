@@ -79,7 +79,7 @@ class HParams:
     head_sizes: Tuple[int, ...] = _static((400, 300), "actor and critic head MLPs (paper)")
     negative_slope: float = _static(0.01, "LeakyReLU slope (ours: flax default)")
     precision: str = _static("float32", "matmul inputs: 'float32', or 'bfloat16' with float32 accumulation, params, "
-                             "losses, replay and env (ours, issue 12; see networks.bf16_matmul)")
+                             "losses, replay and env (ours, issue 12; see kernels.bf16_matmul)")
     # --- Table III, common
     actor_lr: float = _tunable(1e-4, "actor learning rate (paper)")
     critic_lr: float = _tunable(1e-4, "critic learning rate (paper)")
