@@ -1,4 +1,4 @@
-"""Why training runs each device's seeds on their own (`training.on_each_device`): one chunk of
+"""Why training runs each device's seeds on their own (`distributed.on_each_device`): one chunk of
 training episodes, jitted two ways over the same 2 devices, timed back to back.
 
     python bench/device_loops.py                      # TAO-TD3, 10 seeds, chunks of 10 episodes
@@ -24,7 +24,7 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 import jax
 import numpy as np
 
-from jaxnav.rl import training
+from jaxnav.rl import distributed
 from jaxnav.rl.experiment import Run, RunConfig
 from jaxnav.timing import median_time
 
@@ -41,7 +41,7 @@ def main() -> None:
     vmapped = lambda ts, hp: jax.vmap(tr.train_chunk, (0, None, 0))(ts, n, hp)
     ways = {
         "partitioned": jax.jit(vmapped),
-        "on each device": jax.jit(training.on_each_device(vmapped, run.sharding)),
+        "on each device": jax.jit(distributed.on_each_device(vmapped, run.sharding)),
     }
     ts = run.initial_state()
     for _ in range(2):

@@ -21,10 +21,10 @@ import numpy as np
 
 import jaxnav
 from jaxnav.cli.evaluate import DEFAULT_POLICIES
-from jaxnav.rl import agents, policies, rollouts, training
+from jaxnav.rl import agents, distributed, policies, rollouts
 from jaxnav.timing import median_time
 
-training.use_every_core()  # as eval.py
+distributed.use_every_core()  # as eval.py
 
 
 def load(algo: str, root: str):

@@ -26,12 +26,12 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxnav
-from jaxnav.rl import agents, networks, replay, training
+from jaxnav.rl import agents, distributed, networks, replay, training
 from jaxnav.timing import median_time
 
 # As train.py: one host device per core, seeds sharded over them. Compare with one device by
 # running with XLA_FLAGS=--xla_force_host_platform_device_count=1.
-training.use_every_core()
+distributed.use_every_core()
 
 
 def matmul_peak(repeats: int) -> float:
@@ -88,7 +88,7 @@ def main() -> None:
     worlds = args.worlds or [None]
     envs = {w: jaxnav.make("training" if w is None else f"training-{w}") for w in worlds}
     peak = matmul_peak(args.repeats)
-    sharding = training.seed_sharding(args.seeds)
+    sharding = distributed.seed_sharding(args.seeds)
     print(f"# jax {jax.__version__}, {jax.devices()[0].device_kind}, {os.cpu_count()} cpus; "
           f"float32 matmul peak {peak / 1e9:.0f} GFLOP/s (one device); {args.seeds} seeds over "
           f"{sharding.mesh.size} device(s)")
@@ -108,7 +108,7 @@ def main() -> None:
             ts, _ = chunk(ts, args.warm_episodes)  # replay now holds enough for updates
             keys = jax.device_put(jax.random.split(jax.random.PRNGKey(1), args.seeds), sharding)
             # As `experiment.Run` runs them: each device its own seeds, no waiting for the others.
-            each = lambda fn: jax.jit(training.on_each_device(jax.vmap(fn), sharding))
+            each = lambda fn: jax.jit(distributed.on_each_device(jax.vmap(fn), sharding))
             roll = each(lambda p, k, tr=tr, params=params: tr.rollout(p, k, params, True))
             upd = each(lambda a, b, k: agents.update(a, b, k, hp))
             progs[world] = (roll, (ts.agent.params, keys), upd, (ts.agent, ts.replay, keys))

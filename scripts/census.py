@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 import jaxnav
-from jaxnav.rl import agents, census, policies, rollouts, training
+from jaxnav.rl import agents, census, distributed, policies, rollouts
 
 COLUMNS = ("goal",) + census.COLLISION_CLASSES + census.TIMEOUT_CLASSES
 
@@ -46,7 +46,7 @@ def record(env, env_params, hp, policy_params, keys, batch: int) -> census.Recor
     local devices -> Record of NumPy arrays with a leading (E,) axis."""
     E = keys.shape[0]
     B = min(batch, E)
-    sharding = training.seed_sharding(B)
+    sharding = distributed.seed_sharding(B)
     parts = []
     for lo in range(0, E, B):
         chunk = keys[lo:lo + B]
@@ -148,5 +148,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    training.use_every_core()  # before any jax computation: the episodes are sharded over the cores
+    distributed.use_every_core()  # before any jax computation: the episodes are sharded over the cores
     sys.exit(main())

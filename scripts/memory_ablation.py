@@ -27,7 +27,7 @@ import numpy as np
 
 import jaxnav
 from jaxnav.cli.evaluate import DEFAULT_POLICIES
-from jaxnav.rl import policies, rollouts, statistics, training
+from jaxnav.rl import distributed, policies, rollouts, statistics
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 
@@ -103,5 +103,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    training.use_every_core()
+    distributed.use_every_core()
     main()

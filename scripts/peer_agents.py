@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from jaxnav.rl import training
+from jaxnav.rl import distributed
 
-training.use_every_core()  # before any jax computation
+distributed.use_every_core()  # before any jax computation
 
 from jaxnav.rl import peer_training  # noqa: E402  (after the device count is set)
 

@@ -21,9 +21,9 @@ import sys
 
 import jaxnav
 from jaxnav.env import levels, reference, scenarios
-from jaxnav.rl import agents, distributed, evaluation, peers, policies, statistics, training
+from jaxnav.rl import agents, distributed, evaluation, peers, policies, statistics
 
-training.use_every_core()  # before any jax computation
+distributed.use_every_core()  # before any jax computation
 
 SHIPPED_WORLD = "v2"  # the world whose policies eval.py and the scripts use by default
 SHIPPED = os.path.join("results", "policies", SHIPPED_WORLD)  # in the git repository: results/policies/<world>/<algo>/

@@ -14,10 +14,10 @@ import time
 
 import jax
 
-from jaxnav.rl import agents, distributed, training
+from jaxnav.rl import agents, distributed
 from jaxnav.rl.experiment import RunConfig, run
 
-training.use_every_core()  # before any jax computation
+distributed.use_every_core()  # before any jax computation
 
 _DEFAULT_HP = agents.HParams()
 _SKIP = {"algorithm", "obs_dim", "action_dim"}

@@ -1,4 +1,9 @@
-"""One process per host: `jax.distributed` set-up and the few host-side helpers that differ.
+"""Devices and processes: the seed rows sharded over the devices, and one process per host
+(`jax.distributed` set-up and the few host-side helpers that differ).
+
+On one machine, `use_every_core` gives XLA one host device per CPU core, `seed_sharding` shards
+the seed (or sweep) rows over the devices and `on_each_device` runs each device's rows on their
+own, with no communication.
 
 A single-process run is the N = 1 case of the same code: every helper here is the plain
 single-process operation when `jax.process_count() == 1`.
@@ -6,7 +11,7 @@ single-process operation when `jax.process_count() == 1`.
     distributed.initialize("10.0.0.1:1234", num_processes=2, process_id=0)   # before any jax work
     distributed.initialize(auto=True)       # what jax.distributed.initialize() detects (SLURM, ...)
 
-The seed (and sweep) rows are then sharded over the global mesh (`training.seed_sharding`); each
+The seed (and sweep) rows are then sharded over the global mesh (`seed_sharding`); each
 process computes its own rows; `to_host` gathers results for logging; only the main process
 (index 0) writes files and prints; checkpoints are orbax's multi-host checkpoints, written by all
 processes into the run folder, which must therefore be on a file system every host sees.
@@ -14,12 +19,54 @@ processes into the run folder, which must therefore be on a file system every ho
 from __future__ import annotations
 
 import hashlib
+import os
 import socket
 import sys
 import time
 
 import jax
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+
+def use_every_core() -> None:
+    """Give XLA one host device per CPU core, so that `seed_sharding` runs the seeds' shards in
+    parallel (XLA runs one program's many small ops on one thread; `bench/train_throughput.py`
+    measures 1.7x for TD3 and 1.9x for TAO-TD3 updates on 2 cores). Takes effect only if called
+    before jax's first computation; an `XLA_FLAGS` of the user's own wins; GPUs are unaffected."""
+    os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
+
+
+def seed_sharding(seeds: int, devices=None) -> NamedSharding:
+    """Shard the leading (seed, or sweep row) axis over the most devices that divide `seeds`; on
+    one device this is plain vmap. `on_each_device` then runs each device's rows on their own.
+    `devices` defaults to every device of every process (`jax.distributed`): each process then
+    holds an equal block of rows on the same number of its own devices."""
+    devices = jax.devices() if devices is None else list(devices)
+    processes = sorted({d.process_index for d in devices})
+    if len(processes) == 1:
+        n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
+        chosen = devices[:n]
+    else:
+        if seeds % len(processes):
+            raise ValueError(f"{seeds} seeds (x configurations) do not divide over {len(processes)} processes; "
+                             f"use a multiple of {len(processes)}")
+        own = [[d for d in devices if d.process_index == p] for p in processes]
+        per_process = seeds // len(processes)
+        k = max(k for k in range(1, min(map(len, own)) + 1) if per_process % k == 0)
+        chosen = [d for mine in own for d in mine[:k]]
+    return NamedSharding(Mesh(np.array(chosen), ("seed",)), PartitionSpec("seed"))
+
+
+def on_each_device(fn, sharding: NamedSharding, in_specs=None):
+    """`fn` (vmapped over rows) run by each device of `sharding` on its own rows, with no
+    communication (`shard_map`). Under plain sharding, a vmapped `while_loop` (an episode's steps)
+    needs every device's rows at every iteration to decide whether to go on, so the devices
+    wait for each other at every environment step; here each device's loop ends with its own
+    rows. `in_specs` default: every argument sharded by rows like the outputs."""
+    rows = sharding.spec
+    return jax.shard_map(fn, mesh=sharding.mesh, in_specs=rows if in_specs is None else in_specs,
+                         out_specs=rows, check_vma=False)
 
 
 def initialize(coordinator: str | None = None, num_processes: int | None = None, process_id: int | None = None,
@@ -100,8 +147,6 @@ def place(tree, sharding):
 
 def replicate(tree, mesh):
     """Every process's identical values replicated over `mesh`; unchanged in a single process."""
-    from jax.sharding import NamedSharding, PartitionSpec
-
     return tree if jax.process_count() == 1 else place(tree, NamedSharding(mesh, PartitionSpec()))
 
 
@@ -161,7 +206,5 @@ def exit_code(code: int) -> int:
     sys.stdout.flush()
     sys.stderr.flush()
     if code and jax.process_count() > 1:
-        import os
-
         os._exit(code)
     return code

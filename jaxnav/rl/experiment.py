@@ -152,7 +152,7 @@ class Run:
     def __init__(self, config: RunConfig, devices=None):
         config.validate()
         self.config = config
-        self.sharding = training.seed_sharding(config.rows, devices)
+        self.sharding = distributed.seed_sharding(config.rows, devices)
         # The first row's settings, not the bare defaults: a setting whose default is None
         # (target_entropy) is a pytree leaf only once given, and the rows must match this tree.
         self.hp = config.hparams(config.settings()[0])
@@ -196,7 +196,7 @@ class Run:
 
     def _each(self, fn):
         """`fn` vmapped over rows, each device running its own rows (devices never wait for each other)."""
-        return training.on_each_device(jax.vmap(fn), self.sharding)
+        return distributed.on_each_device(jax.vmap(fn), self.sharding)
 
     def _report(self, episode, summary):
         if self.progress is not None:

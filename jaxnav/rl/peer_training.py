@@ -32,7 +32,7 @@ import rejax
 import jaxnav
 from jaxnav.env import scenarios
 from jaxnav.env.wrappers import EpisodeStatistics, ObservationWindow
-from jaxnav.rl import distributed, experiment, networks, peers, training
+from jaxnav.rl import distributed, experiment, networks, peers
 
 # Each agent: the rejax algorithm, the peer network its actor is, and the window (None: the
 # present observation alone). `ppo_window` is PPO on the stacked window: memory without recurrence.
@@ -226,10 +226,11 @@ class Runner:
     def __init__(self, config: PeerConfig, devices=None):
         self.config = config
         self.algo = make_algo(config)
-        self.sharding = training.seed_sharding(config.seeds, devices)
+        self.sharding = distributed.seed_sharding(config.seeds, devices)
         algo = self.algo
         self._init = jax.jit(jax.vmap(algo.init_state), out_shardings=self.sharding)
-        self._chunk = jax.jit(training.on_each_device(jax.vmap(lambda ts: algo.train(train_state=ts)), self.sharding))
+        chunk = jax.vmap(lambda ts: algo.train(train_state=ts))
+        self._chunk = jax.jit(distributed.on_each_device(chunk, self.sharding))
 
     def seed_keys(self) -> jax.Array:
         return jax.random.split(jax.random.PRNGKey(self.config.seed), self.config.seeds)

@@ -26,8 +26,9 @@ from jaxnav.env import level_plans, reference
 from jaxnav.env.levels import Level, num_levels
 from jaxnav.env.navenv import EnvParams, NavEnv
 from jaxnav.rl import agents, distributed, peers, tao
+from jaxnav.rl.distributed import on_each_device, seed_sharding
 from jaxnav.rl.policies import policy_fn
-from jaxnav.rl.training import Episode, on_each_device, run_episode, seed_sharding
+from jaxnav.rl.training import Episode, run_episode
 
 
 def episode_keys(seed: int, num_episodes: int) -> jax.Array:

@@ -19,14 +19,11 @@ runs until every seed's episode has ended.
 """
 from __future__ import annotations
 
-import os
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxnav.env.navenv import EnvParams, NavEnv
 from jaxnav.rl import agents, replay, tao
@@ -97,46 +94,6 @@ def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, histor
 
     carry = (ep, state, tao.init_window(policy.row(obs0), history), key, jnp.bool_(False))
     return jax.lax.while_loop(lambda c: ~c[-1], body, carry)[0]
-
-
-def use_every_core() -> None:
-    """Give XLA one host device per CPU core, so that `seed_sharding` runs the seeds' shards in
-    parallel (XLA runs one program's many small ops on one thread; `bench/train_throughput.py`
-    measures 1.7x for TD3 and 1.9x for TAO-TD3 updates on 2 cores). Takes effect only if called
-    before jax's first computation; an `XLA_FLAGS` of the user's own wins; GPUs are unaffected."""
-    os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
-
-
-def seed_sharding(seeds: int, devices=None) -> NamedSharding:
-    """Shard the leading (seed, or sweep row) axis over the most devices that divide `seeds`; on
-    one device this is plain vmap. `on_each_device` then runs each device's rows on their own.
-    `devices` defaults to every device of every process (`jax.distributed`): each process then
-    holds an equal block of rows on the same number of its own devices."""
-    devices = jax.devices() if devices is None else list(devices)
-    processes = sorted({d.process_index for d in devices})
-    if len(processes) == 1:
-        n = max(d for d in range(1, len(devices) + 1) if seeds % d == 0)
-        chosen = devices[:n]
-    else:
-        if seeds % len(processes):
-            raise ValueError(f"{seeds} seeds (x configurations) do not divide over {len(processes)} processes; "
-                             f"use a multiple of {len(processes)}")
-        own = [[d for d in devices if d.process_index == p] for p in processes]
-        per_process = seeds // len(processes)
-        k = max(k for k in range(1, min(map(len, own)) + 1) if per_process % k == 0)
-        chosen = [d for mine in own for d in mine[:k]]
-    return NamedSharding(Mesh(np.array(chosen), ("seed",)), PartitionSpec("seed"))
-
-
-def on_each_device(fn, sharding: NamedSharding, in_specs=None):
-    """`fn` (vmapped over rows) run by each device of `sharding` on its own rows, with no
-    communication (`shard_map`). Under plain sharding, a vmapped `while_loop` (an episode's steps)
-    needs every device's rows at every iteration to decide whether to go on, so the devices
-    wait for each other at every environment step; here each device's loop ends with its own
-    rows. `in_specs` default: every argument sharded by rows like the outputs."""
-    rows = sharding.spec
-    return jax.shard_map(fn, mesh=sharding.mesh, in_specs=rows if in_specs is None else in_specs,
-                         out_specs=rows, check_vma=False)
 
 
 class Trainer(NamedTuple):
