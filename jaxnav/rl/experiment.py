@@ -25,6 +25,7 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -364,9 +365,31 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print,
     `resume=True` continues from the checkpoint, or starts at episode 0 when there is none yet (a
     run stopped before its first checkpoint); either way it refuses a folder trained with other
     settings."""
-    requested_resume = resume
+    has_ckpt = _has_checkpoint(out_dir)
+    _check_folder(config, out_dir, resume, has_ckpt)
+    runner = Run(config) if runner is None else runner
+    _check_processes_agree(config, out_dir, resume)
+    log = log if distributed.is_main() else (lambda *a, **k: None)
+    # A requeued job repeats its command: `--resume` before the first checkpoint starts afresh, so
+    # the same command is safe to run at any moment of the run's life.
+    resumed = resume and has_ckpt
+    ts = _starting_state(runner, out_dir, resumed)
+    done = int(distributed.to_host(ts.episode)[0])
+    _prepare_folder(config, out_dir, done)
+    log(_start_line(config, out_dir, runner, done, resumed, resume))
+    ts = _train_chunks(config, out_dir, runner, ts, done, log)
+    export_policy(os.path.join(out_dir, "policy"), config, ts)
+    return ts
+
+
+def _has_checkpoint(out_dir: str) -> bool:
+    return any(os.path.isdir(os.path.join(out_dir, c)) for c in ("checkpoint", "checkpoint.old"))
+
+
+def _check_folder(config: RunConfig, out_dir: str, resume: bool, has_ckpt: bool) -> None:
+    """Refuse a folder that holds another run: with `resume`, one trained with other settings (or
+    a checkpoint without its config.json); without, any checkpoint."""
     cfg_path = os.path.join(out_dir, "config.json")
-    has_ckpt = any(os.path.isdir(os.path.join(out_dir, c)) for c in ("checkpoint", "checkpoint.old"))
     if resume and os.path.exists(cfg_path):
         with open(cfg_path) as f:
             saved = RunConfig.from_json(json.load(f)).to_json()
@@ -380,41 +403,77 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print,
         raise FileNotFoundError(f"--resume: {out_dir} has a checkpoint but no config.json (not a run folder)")
     elif not resume and has_ckpt:
         raise FileExistsError(f"{out_dir} already holds a run; use --resume or another --out")
-    runner = Run(config) if runner is None else runner
+
+
+def _check_processes_agree(config: RunConfig, out_dir: str, resume: bool) -> None:
+    """Raise unless every process was started with the same settings and folder."""
     distributed.check_same(json.dumps(config.to_json(), sort_keys=True) + f"|{out_dir}|{resume}", "run settings")
     distributed.barrier("settings-read")  # every process has read the folder before process 0 writes it
-    main = distributed.is_main()
-    log = log if main else (lambda *a, **k: None)
+
+
+def _starting_state(runner: Run, out_dir: str, resumed: bool) -> training.TrainState:
+    """The fresh state, or with `resumed` the checkpoint's."""
     ts = runner.initial_state()
-    # A requeued job repeats its command: `--resume` before the first checkpoint starts afresh, so
-    # the same command is safe to run at any moment of the run's life.
-    resume = resume and has_ckpt
-    if resume:
+    if resumed:
         ts = load_checkpoint(out_dir, ts)  # orbax restores onto ts's own sharding
-    done = int(distributed.to_host(ts.episode)[0])
-    if main:
+    return ts
+
+
+def _prepare_folder(config: RunConfig, out_dir: str, done: int) -> None:
+    """The CSVs cut back to episode `done` and the config written (process 0), then every process waits."""
+    if distributed.is_main():
         for name in ("metrics.csv", "train_log.csv"):
             _drop_rows_after(os.path.join(out_dir, name), done)
         os.makedirs(out_dir, exist_ok=True)
-        with open(cfg_path, "w") as f:
+        with open(os.path.join(out_dir, "config.json"), "w") as f:
             json.dump(config.to_json(), f, indent=2)
     distributed.barrier("folder-ready")
 
+
+def _start_line(config: RunConfig, out_dir: str, runner: Run, done: int, resumed: bool, requested: bool) -> str:
+    """What the run trains where, on how many devices and processes, and from which episode."""
     n_dev = runner.sharding.mesh.size
     n_configs = len(config.settings())
-    log(f"{config.algorithm}: " + (f"{n_configs} configurations x " if config.sweep else "")
-        + f"{config.seeds} seeds x {config.episodes} episodes on {config.env} "
-        f"(world {config.world}) -> {out_dir}"
-        + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
-        + (f" (note: {config.rows} {'rows' if config.sweep else 'seeds'} do not divide over the "
-           f"{jax.device_count()} devices, so {n_dev} of them run; a multiple of "
-           f"{jax.device_count()} {'rows (configurations x seeds)' if config.sweep else 'seeds'} uses them all)"
-           if n_dev < jax.device_count() else "")
-        + (f", {jax.process_count()} processes" if jax.process_count() > 1 else "")
-        + (f" (resuming at episode {done})" if resume else "")
-        + (" (--resume: no checkpoint yet, starting at episode 0)" if requested_resume and not resume else ""))
+    return (f"{config.algorithm}: " + (f"{n_configs} configurations x " if config.sweep else "")
+            + f"{config.seeds} seeds x {config.episodes} episodes on {config.env} "
+            f"(world {config.world}) -> {out_dir}"
+            + (f", seeds sharded over {n_dev} devices" if n_dev > 1 else "")
+            + (f" (note: {config.rows} {'rows' if config.sweep else 'seeds'} do not divide over the "
+               f"{jax.device_count()} devices, so {n_dev} of them run; a multiple of "
+               f"{jax.device_count()} {'rows (configurations x seeds)' if config.sweep else 'seeds'} uses them all)"
+               if n_dev < jax.device_count() else "")
+            + (f", {jax.process_count()} processes" if jax.process_count() > 1 else "")
+            + (f" (resuming at episode {done})" if resumed else "")
+            + (" (--resume: no checkpoint yet, starting at episode 0)" if requested and not resumed else ""))
+
+
+def _train_chunks(config: RunConfig, out_dir: str, runner: Run, ts: training.TrainState, done: int,
+                  log) -> training.TrainState:
+    """From episode `done` to `config.episodes`, program by program: each program's rows logged and
+    a checkpoint saved before the next; the progress line after each evaluation."""
     tags = runner.row_tags()
-    t_start, done_start = time.time(), done
+    runner.progress = _progress(config, done, log)
+    try:
+        while done < config.episodes:
+            blocks, block = _next_chunk(config, done)
+            ts_next, chunk, ev = runner.train_and_evaluate(ts, done, blocks, block)
+            chunk, ev = distributed.to_host(chunk), distributed.to_host(ev)
+            if not _prints_inside(blocks):
+                runner.report_on_return(done + block, ev)
+            _check_finite(chunk, done, tags)  # before anything of this chunk is kept
+            ts = ts_next
+            if distributed.is_main():
+                _log_rows(out_dir, tags, done, blocks, block, chunk, ev)
+            done += blocks * block
+            save_checkpoint(out_dir, ts)
+    finally:
+        runner.progress = None
+    return ts
+
+
+def _progress(config: RunConfig, done_start: int, log) -> Callable[[int, dict], None]:
+    """The progress line's printer, `progress(episode, summary)`, timing from now and episode `done_start`."""
+    t_start = time.time()
 
     def progress(episode, summary):  # after each evaluation: from inside the program, or on its return
         rate = (episode - done_start) / (time.time() - t_start)
@@ -425,29 +484,18 @@ def run(config: RunConfig, out_dir: str, resume: bool = False, log=print,
             + (f"  goal by config {' '.join(f'{g:.2f}' for g in summary['goal_by_config'])}" if config.sweep else ""),
             flush=True)
 
-    runner.progress = progress
-    try:
-        while done < config.episodes:
-            blocks, block = _next_chunk(config, done)
-            ts_next, chunk, ev = runner.train_and_evaluate(ts, done, blocks, block)
-            chunk, ev = distributed.to_host(chunk), distributed.to_host(ev)
-            if not _prints_inside(blocks):
-                runner.report_on_return(done + block, ev)
-            _check_finite(chunk, done, tags)  # before anything of this chunk is kept
-            ts = ts_next
-            for b in range(blocks):
-                episode = done + (b + 1) * block
-                logged = slice(b * block, (b + 1) * block)
-                if main:
-                    _append_csv(os.path.join(out_dir, "metrics.csv"), [
-                        {"episode": episode, **tag, **{k: float(v[b, r]) for k, v in ev.items()}}
-                        for r, tag in enumerate(tags)])
-                    _append_csv(os.path.join(out_dir, "train_log.csv"), [
-                        {"episode": episode, **tag, **{k: float(np.mean(v[r, logged])) for k, v in chunk.items()}}
-                        for r, tag in enumerate(tags)])
-            done += blocks * block
-            save_checkpoint(out_dir, ts)
-    finally:
-        runner.progress = None
-    export_policy(os.path.join(out_dir, "policy"), config, ts)
-    return ts
+    return progress
+
+
+def _log_rows(out_dir: str, tags: list[dict], done: int, blocks: int, block: int, chunk: dict, ev: dict) -> None:
+    """One program's CSV rows from episode `done`: per evaluation block and row, the evaluation
+    (metrics.csv) and the mean of the block's training log (train_log.csv)."""
+    for b in range(blocks):
+        episode = done + (b + 1) * block
+        logged = slice(b * block, (b + 1) * block)
+        _append_csv(os.path.join(out_dir, "metrics.csv"), [
+            {"episode": episode, **tag, **{k: float(v[b, r]) for k, v in ev.items()}}
+            for r, tag in enumerate(tags)])
+        _append_csv(os.path.join(out_dir, "train_log.csv"), [
+            {"episode": episode, **tag, **{k: float(np.mean(v[r, logged])) for k, v in chunk.items()}}
+            for r, tag in enumerate(tags)])
