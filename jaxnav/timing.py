@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -33,7 +34,7 @@ def per_call_time(fn, *inputs, calls: int, repeats: int) -> float:
     return median_time(jax.jit(f), *inputs, repeats=repeats) / calls
 
 
-def local_rollout(env, step, n: int, steps: int, env_reset=None):
+def local_rollout(env, step, n: int, steps: int, env_reset=None) -> Callable[[jax.Array, Any], jax.Array]:
     """key, params -> the sum of every observation, reward and done of `steps` steps of n envs
     (reset by `env_reset`, default `env.reset`)."""
     env_reset = env.reset if env_reset is None else env_reset

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Callable
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -38,7 +38,7 @@ from jaxnav._jaxutil import varying_like
 CHUNK_FRACTION = 1 / 16
 
 
-def where_done(reset_fn: Callable, done, key, obs, state, params, chunk: int | None = None):
+def where_done(reset_fn: Callable, done, key, obs, state, params, chunk: int | None = None) -> tuple[jax.Array, Any]:
     """`(obs, state)` where not `done`, else `reset_fn(key, params)`, for one environment.
 
     reset_fn(key, params) -> (obs, state), static and hashable (a bound method of a hashable env

@@ -86,7 +86,8 @@ class GymnaxNavEnv(environment.Environment):
         return self.nav.reset_env(key, params)
 
     @functools.partial(jax.jit, static_argnames=("self",))
-    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams | None = None):
+    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams | None = None
+             ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
         """gymnax 1.0's `Environment.step` (its six outputs and info keys) with the auto-reset
         that resets only the finished environments under vmap."""
         params = self.default_params if params is None else params

@@ -11,6 +11,8 @@ flies. Both run one level function over the set with `map_levels`.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -32,7 +34,7 @@ _level_figures_jit = jax.jit(_level_figures)
 _reference_plan_jit = jax.jit(reference.plan)
 
 
-def map_levels(fn, levels: Level, params: EnvParams, batch: int = 1):
+def map_levels(fn, levels: Level, params: EnvParams, batch: int = 1) -> Any:
     """`fn(level, params)` of every level of a set (leading (E,) axis) -> its outputs stacked, NumPy.
     `batch` levels at a time under `vmap` (the last batch padded by repeating a level); batch 1 runs
     one jitted level after another. On the CPU one at a time is fastest: planning's fields are

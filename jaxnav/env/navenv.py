@@ -280,7 +280,8 @@ class NavEnv:
         return obs, state, reward, done, info
 
     # ----------------------------------------------------------------- dynamics
-    def step_env(self, key, state: EnvState, action, params: EnvParams):
+    def step_env(self, key, state: EnvState, action, params: EnvParams
+                 ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, dict[str, Any]]:
         """Step without reset; same signature as gymnax's `step_env`.
 
         An action outside [-1, 1] is clipped (the action space's bounds). A NaN one is refused when
@@ -333,7 +334,7 @@ class NavEnv:
         vel = jnp.where(state.dynamic[:, None], vel, 0.0)
         return state.centres + params.dt * vel, vel
 
-    def contacts(self, prev_pos, state: EnvState, params: EnvParams, edges=None):
+    def contacts(self, prev_pos, state: EnvState, params: EnvParams, edges=None) -> tuple[jax.Array, jax.Array]:
         """What this step hit: obstacles (M,) bool, wall () bool.
 
         Obstacle slot j is hit when it is active and the UAV disk at `state.pos` touches it
@@ -365,7 +366,7 @@ class NavEnv:
         frac = jnp.linspace(-1.0, 1.0, self.num_beams)
         return state.yaw + params.fov_half_angle * frac
 
-    def obstacle_segments(self, state: EnvState, params: EnvParams):
+    def obstacle_segments(self, state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Array]:
         """Every edge the sensor sees -> segments (E, 2, 2), mask (E,), E = M·V + 4; the last
         four are the map walls."""
         verts = state.centres[:, None, :] + state.shapes
@@ -379,7 +380,7 @@ class NavEnv:
         mask = jnp.concatenate([mask, jnp.ones(4, bool)])
         return segs, mask
 
-    def beam_frame(self, state: EnvState, params: EnvParams, edges=None):
+    def beam_frame(self, state: EnvState, params: EnvParams, edges=None) -> tuple[jax.Array, jax.Array, jax.Array]:
         """The sensor's view in the UAV's frame (origin at the UAV, x along its heading) ->
         segments (E, 2, 2), mask (E,), beam angles relative to the heading (N,). `edges` is
         `obstacle_segments(state, params)` when the caller already has it. The scan casts the
@@ -387,7 +388,7 @@ class NavEnv:
         segs, mask = self.obstacle_segments(state, params) if edges is None else edges
         return self._to_frame(segs, state), mask, self._rel_angles(params)
 
-    def sensor_rings(self, state: EnvState, params: EnvParams):
+    def sensor_rings(self, state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
         """What the rangefinder sees as closed rings in the UAV's frame -> rings (1 + M, max(V, 4), 2),
         num_vertices (1 + M,) (0 for an absent obstacle), rings to visit (): the map walls first
         (4 corners, padded), then the obstacle slots; the count stops after the last active slot."""
@@ -438,7 +439,7 @@ class NavEnv:
         return self._observe(key, state, params)[0]
 
     # ----------------------------------------------------------------- map sampling
-    def reset_env(self, key, params: EnvParams):
+    def reset_env(self, key, params: EnvParams) -> tuple[jax.Array, EnvState]:
         """A fresh map, start and goal (SPEC §2). -> obs (obs_dim,), state.
         `reset_to_level(sample_level(key, params), params)`."""
         return self.reset_to_level(self.sample_level(key, params), params)

@@ -55,7 +55,7 @@ EPS = 1e-4  # m added to every clearance threshold, so float32 rounding cannot o
 _FULL = np.uint32(0xFFFFFFFF)  # numpy, not jnp: a jnp constant here would start the XLA backend at import
 
 
-def spacing(params, nodes: int = NODES):
+def spacing(params, nodes: int = NODES) -> float | jax.Array:
     """The lattice spacing h = L / nodes, m."""
     return params.map_size / nodes
 
@@ -245,7 +245,7 @@ def _fill_columns(x: jax.Array, free: jax.Array) -> jax.Array:
     return jax.lax.associative_scan(op, (free, up), reverse=True)[1]
 
 
-def flood_fill(free: jax.Array, seed: jax.Array, stop: jax.Array | None = None):
+def flood_fill(free: jax.Array, seed: jax.Array, stop: jax.Array | None = None) -> jax.Array:
     """The free nodes 8-connected to `seed` -> packed (rows, W). free, seed, stop: packed (rows, W);
     with `stop`, the fill may end as soon as it meets a node of `stop` (then it is partial).
 

@@ -30,7 +30,7 @@ def draw_state(
     trajectory: np.ndarray | None = None,
     trajectory_color: str = "tab:red",
     title: str | None = None,
-):
+) -> plt.Axes:
     """Draw one (unbatched) state on `ax`. `trajectory` is an optional (T, 2) array of positions."""
     L = float(params.map_size)
     ax.set_xlim(0, L)

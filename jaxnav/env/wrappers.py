@@ -14,7 +14,7 @@ replay buffer use (`jaxnav.rl.tao` re-exports them): one definition of the windo
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NoReturn
 
 import jax
 import jax.numpy as jnp
@@ -83,11 +83,11 @@ class _Wrapper:
         return ()
 
     @property
-    def env(self):
+    def env(self) -> Any:
         """The wrapped environment."""
         return self._env
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:
         if name.startswith("__") or name == "_env":
             raise AttributeError(name)
         return getattr(self._env, name)
@@ -103,10 +103,10 @@ class _Wrapper:
         return f"{type(self).__name__}({self._env!r}{settings})"
 
     @property
-    def default_params(self):
+    def default_params(self) -> Any:
         return self._env.default_params
 
-    def action_space(self, params=None):
+    def action_space(self, params=None) -> Box:
         return self._env.action_space(params)
 
 
@@ -144,7 +144,8 @@ class ObservationWindow(_Wrapper):
         window = init_window(obs, self.history)
         return window, WindowState(state, window)
 
-    def step(self, key, state: WindowState, action, params=None):
+    def step(self, key, state: WindowState, action, params=None
+             ) -> tuple[jax.Array, WindowState, jax.Array, jax.Array, dict[str, Any]]:
         """One auto-resetting step -> window (H, obs_dim), state, reward, done, info; info's
         pre-reset observation (`obs`) is the single last observation of the ended episode."""
         obs, env_state, reward, done, info = self._env.step(key, state.env_state, action, params)
@@ -186,14 +187,15 @@ class EpisodeStatistics(_Wrapper):
     `state.totals` (summed over a vmapped batch) at two times and take the difference. Needs the
     wrapped env's `info["goal"]` and `info["collision"]`; changes nothing the agent sees."""
 
-    def observation_space(self, params=None):
+    def observation_space(self, params=None) -> Box:
         return self._env.observation_space(params)
 
-    def reset(self, key: jax.Array, params=None):
+    def reset(self, key: jax.Array, params=None) -> tuple[jax.Array, StatisticsState]:
         obs, state = self._env.reset(key, params)
         return obs, StatisticsState(state, jnp.zeros(()), jnp.zeros((), jnp.int32), Statistics.zeros())
 
-    def step(self, key, state: StatisticsState, action, params=None):
+    def step(self, key, state: StatisticsState, action, params=None
+             ) -> tuple[jax.Array, StatisticsState, jax.Array, jax.Array, dict[str, Any]]:
         obs, env_state, reward, done, info = self._env.step(key, state.env_state, action, params)
         ret, length = state.episode_return + reward, state.episode_length + 1
         t, d = state.totals, done.astype(jnp.int32)
@@ -228,24 +230,25 @@ class LevelPool(_Wrapper):
     recommend. The wrapped env's own behaviour, and `NavEnv` without this wrapper, are unchanged."""
 
     @property
-    def default_params(self):
+    def default_params(self) -> NoReturn:
         raise ValueError("LevelPool has no default params: build them with sample_pool(env, key, size, params) "
                          "or PoolParams(env_params, levels)")
 
-    def observation_space(self, params: PoolParams | None = None):
+    def observation_space(self, params: PoolParams | None = None) -> Box:
         return self._env.observation_space(None if params is None else params.env_params)
 
-    def action_space(self, params: PoolParams | None = None):
+    def action_space(self, params: PoolParams | None = None) -> Box:
         return self._env.action_space(None if params is None else params.env_params)
 
-    def reset(self, key: jax.Array, params: PoolParams):
+    def reset(self, key: jax.Array, params: PoolParams) -> tuple[jax.Array, Any]:
         """key -> obs (obs_dim,), state: a uniformly drawn level of the pool, fresh noise."""
         k_pick, k_noise = jax.random.split(key)
         size = jax.tree.leaves(params.levels)[0].shape[0]
         level = jax.tree.map(lambda x: x[jax.random.randint(k_pick, (), 0, size)], params.levels)
         return self._env.reset_to_level(level.replace(noise_key=k_noise), params.env_params)
 
-    def step(self, key, state, action, params: PoolParams):
+    def step(self, key, state, action, params: PoolParams
+             ) -> tuple[jax.Array, Any, jax.Array, jax.Array, dict[str, Any]]:
         """`NavEnv.step` with its auto-reset drawing from the pool (only the finished envs reset,
         `jaxnav.env.autoreset.where_done`) -> obs, state, reward, done, info."""
         key_step, key_reset = jax.random.split(key)

@@ -23,6 +23,7 @@ import os
 import socket
 import sys
 import time
+from typing import Any, Callable
 
 import jax
 import numpy as np
@@ -58,7 +59,7 @@ def seed_sharding(seeds: int, devices=None) -> NamedSharding:
     return NamedSharding(Mesh(np.array(chosen), ("seed",)), PartitionSpec("seed"))
 
 
-def on_each_device(fn, sharding: NamedSharding, in_specs=None):
+def on_each_device(fn, sharding: NamedSharding, in_specs=None) -> Callable:
     """`fn` (vmapped over rows) run by each device of `sharding` on its own rows, with no
     communication (`shard_map`). Under plain sharding, a vmapped `while_loop` (an episode's steps)
     needs every device's rows at every iteration to decide whether to go on, so the devices
@@ -133,7 +134,7 @@ def initialize_from(args) -> None:
                log=lambda *a, **k: print(*a, **k, file=sys.stderr))
 
 
-def place(tree, sharding):
+def place(tree, sharding) -> Any:
     """`jax.device_put` of values that every process holds alike (host or local arrays) onto a
     sharding that may span processes; each process keeps its own part. Arrays that already span
     processes are left to `device_put` as they are."""
@@ -145,7 +146,7 @@ def place(tree, sharding):
     return jax.device_put(jax.tree.map(host, tree), sharding)
 
 
-def replicate(tree, mesh):
+def replicate(tree, mesh) -> Any:
     """Every process's identical values replicated over `mesh`; unchanged in a single process."""
     return tree if jax.process_count() == 1 else place(tree, NamedSharding(mesh, PartitionSpec()))
 
@@ -168,7 +169,7 @@ def is_main() -> bool:
     return jax.process_index() == 0
 
 
-def to_host(tree):
+def to_host(tree) -> Any:
     """Every row of (possibly) sharded arrays as numpy, on every process."""
     if jax.process_count() == 1:
         return jax.device_get(tree)

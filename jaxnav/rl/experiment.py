@@ -26,6 +26,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -203,14 +204,15 @@ class Run:
         if self.progress is not None:
             self.progress(int(episode), {k: np.asarray(v) for k, v in summary.items()})
 
-    def train_and_evaluate(self, ts: training.TrainState, first_episode: int, blocks: int, block: int):
+    def train_and_evaluate(self, ts: training.TrainState, first_episode: int, blocks: int, block: int
+                           ) -> tuple[training.TrainState, dict, dict]:
         """From episode `first_episode`: `blocks` x (`block` episodes, evaluation) in one program
         -> ts, log {name: (rows, blocks * block)}, evaluations {name: (blocks, rows)}."""
         keys = jnp.stack([self.eval_keys(first_episode + (b + 1) * block) for b in range(blocks)])
         keys = distributed.place(keys, NamedSharding(self.sharding.mesh, PartitionSpec(None, *self.sharding.spec)))
         return self._blocks(ts, self.row_hp, keys, blocks, block)
 
-    def shard(self, tree):
+    def shard(self, tree) -> Any:
         """Place every leaf's seed axis on the devices (jit keeps the placement); every process
         passes the same host values and keeps its own rows."""
         return distributed.place(tree, self.sharding)
@@ -218,7 +220,7 @@ class Run:
     def initial_state(self) -> training.TrainState:
         return self._init(self.shard(seed_keys(self.config)), self.row_hp)
 
-    def chunk(self, ts: training.TrainState, num_episodes: int):
+    def chunk(self, ts: training.TrainState, num_episodes: int) -> tuple[training.TrainState, dict]:
         """`num_episodes` more episodes of every row -> ts, log {name: (rows, num_episodes)}."""
         return self._chunk(ts, num_episodes, self.row_hp)
 

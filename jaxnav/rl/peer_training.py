@@ -22,6 +22,7 @@ import importlib.metadata
 import json
 import os
 import time
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -31,6 +32,7 @@ import rejax
 
 import jaxnav
 from jaxnav.env import scenarios
+from jaxnav.env.navenv import EnvParams
 from jaxnav.env.wrappers import EpisodeStatistics, ObservationWindow
 from jaxnav.rl import distributed, experiment, networks, peers
 
@@ -92,7 +94,7 @@ class TaoGaussianPolicy(nn.Module):
     feature_sizes: tuple[int, ...]
     lstm_size: int
 
-    def setup(self):
+    def setup(self) -> None:
         self.backbone = networks.Backbone(recurrent=True, feature_sizes=self.feature_sizes, lstm_size=self.lstm_size)
         self.action_mean = nn.Dense(self.action_dim)
         self.action_log_std = self.param("action_log_std", nn.initializers.zeros, (self.action_dim,))
@@ -100,22 +102,22 @@ class TaoGaussianPolicy(nn.Module):
     def _mean(self, obs):
         return self.action_mean(self.backbone(obs))
 
-    def __call__(self, obs, rng):
+    def __call__(self, obs, rng) -> tuple[jax.Array, jax.Array, jax.Array]:
         action, log_prob = self.action_log_prob(obs, rng)
         return action, log_prob, jnp.broadcast_to(self._entropy(), log_prob.shape)
 
     def _entropy(self):
         return jnp.sum(self.action_log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e))
 
-    def act(self, obs, rng):
+    def act(self, obs, rng) -> jax.Array:
         return jnp.clip(self(obs, rng)[0], -1.0, 1.0)
 
-    def action_log_prob(self, obs, rng):
+    def action_log_prob(self, obs, rng) -> tuple[jax.Array, jax.Array]:
         mean = self._mean(obs)
         action = mean + jnp.exp(self.action_log_std) * jax.random.normal(rng, mean.shape)
         return action, _gaussian_log_prob(mean, self.action_log_std, action)
 
-    def log_prob_entropy(self, obs, action):
+    def log_prob_entropy(self, obs, action) -> tuple[jax.Array, jax.Array]:
         log_prob = _gaussian_log_prob(self._mean(obs), self.action_log_std, action)
         return log_prob, jnp.broadcast_to(self._entropy(), log_prob.shape)
 
@@ -127,7 +129,7 @@ class TaoValue(nn.Module):
     lstm_size: int
 
     @nn.compact
-    def __call__(self, obs):
+    def __call__(self, obs) -> jax.Array:
         h = networks.Backbone(recurrent=True, feature_sizes=self.feature_sizes, lstm_size=self.lstm_size)(obs)
         return nn.Dense(1)(h).squeeze(-1)
 
@@ -178,7 +180,7 @@ class PeerConfig:
         return json.loads(json.dumps(SETTINGS[self.agent]))  # a deep copy, tuples as lists
 
 
-def make_env(config: PeerConfig):
+def make_env(config: PeerConfig) -> tuple[EpisodeStatistics, EnvParams]:
     """The wrapped env and its params: `EpisodeStatistics` outermost, over the window if any."""
     env, params = jaxnav.make(config.env)
     if config.window > 1:
@@ -186,7 +188,7 @@ def make_env(config: PeerConfig):
     return EpisodeStatistics(env), params
 
 
-def make_algo(config: PeerConfig):
+def make_algo(config: PeerConfig) -> rejax.Algorithm:
     """The rejax algorithm of `config`, training one chunk per call of its `train` and reading the
     episode totals (its "evaluation") every `log_every` steps."""
     env, params = make_env(config)
@@ -235,13 +237,13 @@ class Runner:
     def seed_keys(self) -> jax.Array:
         return jax.random.split(jax.random.PRNGKey(self.config.seed), self.config.seeds)
 
-    def init(self):
+    def init(self) -> Any:
         return self._init(self.seed_keys())
 
-    def like(self):
+    def like(self) -> Any:
         return jax.eval_shape(self._init, self.seed_keys())
 
-    def chunk(self, ts):
+    def chunk(self, ts) -> tuple[Any, dict]:
         return self._chunk(ts)
 
 
@@ -310,7 +312,8 @@ def _drop_after(path: str, steps: int) -> None:
         writer.writerows(kept)
 
 
-def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None, runner: Runner | None = None):
+def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None,
+          runner: Runner | None = None) -> Any:
     """Train (or resume) the run in folder `out` -> the final state. Writes config.json,
     curve.csv, chunks.csv, checkpoint/ and policy_<steps>/ at each budget. `stop_after`: return
     after that many chunks of this call (to test resuming)."""

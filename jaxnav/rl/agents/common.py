@@ -138,7 +138,7 @@ class HParams:
         return self.critic_updates // self.actor_updates
 
     @property
-    def target_entropy_value(self):
+    def target_entropy_value(self) -> float | jax.Array:
         return -float(self.action_dim) if self.target_entropy is None else self.target_entropy
 
 
@@ -284,7 +284,7 @@ def backbone_module(hp: HParams, precision: str | None = None) -> networks.Backb
                              stacked=hp.stacked)
 
 
-def actor_module(hp: HParams, precision: str | None = None):
+def actor_module(hp: HParams, precision: str | None = None) -> networks.GaussianActor | networks.DeterministicActor:
     if hp.is_sac:
         return networks.GaussianActor(hp.head_sizes, hp.action_dim, hp.negative_slope, hp.log_std_min,
                                       hp.log_std_max, precision or hp.precision)
@@ -344,17 +344,17 @@ def actor_features(
     return backbone_module(hp).apply(actor_params["backbone"], window)
 
 
-def actor_head(actor_params: dict, h: jax.Array, hp: HParams):
+def actor_head(actor_params: dict, h: jax.Array, hp: HParams) -> jax.Array | tuple[jax.Array, jax.Array]:
     """TD3: action ``(B, A)``; SAC: ``(mean, log_std)``, each ``(B, A)``."""
     return actor_module(hp).apply(actor_params["head"], h)
 
 
-def q_values(critic_params: dict, h: jax.Array, action: jax.Array, hp: HParams):
+def q_values(critic_params: dict, h: jax.Array, action: jax.Array, hp: HParams) -> tuple[jax.Array, jax.Array]:
     """Twin Q ``((B,), (B,))`` from critic feature ``h`` and action ``(B, A)``."""
     return critic_module(hp).apply(critic_params["q"], h, action)
 
 
-def policy(params: dict, window: jax.Array, hp: HParams):
+def policy(params: dict, window: jax.Array, hp: HParams) -> jax.Array | tuple[jax.Array, jax.Array]:
     """Online actor on windows ``(B, H, obs_dim)``: TD3 action or SAC ``(mean, log_std)``."""
     h = actor_features(params["actor"], params["critic"], window, hp)
     return actor_head(params["actor"], h, hp)
@@ -370,7 +370,7 @@ def window_row(params: dict, obs: jax.Array, hp: HParams) -> jax.Array:
     return networks.backbone_row(backbone_module(hp), _actor_backbone(params, hp), obs)
 
 
-def policy_on_rows(params: dict, rows: jax.Array, hp: HParams):
+def policy_on_rows(params: dict, rows: jax.Array, hp: HParams) -> jax.Array | tuple[jax.Array, jax.Array]:
     """``policy`` on windows of rows ``(B, H, row_dim)`` (``window_row`` of each observation)."""
     h = networks.backbone_from_rows(backbone_module(hp), _actor_backbone(params, hp), rows)
     return actor_head(params["actor"], h, hp)
@@ -392,17 +392,17 @@ def alpha_tx(hp: HParams) -> optax.GradientTransformation:
     return optax.adam(hp.alpha_lr)
 
 
-def apply_grads(tx, grads, opt_state, params):
+def apply_grads(tx, grads, opt_state, params) -> tuple[Any, Any]:
     updates, opt_state = tx.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state
 
 
-def soft_update(target, online, tau: float):
+def soft_update(target, online, tau: float) -> Any:
     """``target <- tau * online + (1 - tau) * target`` leafwise."""
     return jax.tree_util.tree_map(lambda t, o: tau * o + (1.0 - tau) * t, target, online)
 
 
-def critic_regression_step(state, batch: dict, y: jax.Array, hp: HParams):
+def critic_regression_step(state, batch: dict, y: jax.Array, hp: HParams) -> tuple[AgentState, dict]:
     """One gradient step of both critics towards the fixed target ``y`` (B,) (eq. 8's loss,
     summed over the twins); shared by TD3/TAO-TD3 and SAC, which differ only in ``y``."""
 

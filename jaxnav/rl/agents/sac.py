@@ -29,7 +29,7 @@ def _sample_policy(actor_params, critic_params, window, key, hp, critic_h=None):
     return networks.sample_tanh_gaussian(key, mean, log_std)
 
 
-def sac_target(params: dict, target_params: dict, batch: dict, key: jax.Array, hp: HParams):
+def sac_target(params: dict, target_params: dict, batch: dict, key: jax.Array, hp: HParams) -> jax.Array:
     """Soft clipped double-Q target ``(B,)``."""
     nxt = batch["next_obs"]
     a_next, logp_next = _sample_policy(params["actor"], params["critic"], nxt, key, hp)
