@@ -68,6 +68,44 @@ def test_committed_benchmark_levels_are_seed_0_of_every_v1_scenario(saved):
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=1e-5), first, want)
 
 
+
+def test_save_levels_band_keeps_the_first_solvable_levels_in_the_band(tmp_path, capsys):
+    """--band LO HI: the first N of the seed's episode levels that are solvable with LO <= l-hat <= HI,
+    in episode order, drawn in batches; the meta records the filter."""
+    from jaxnav.env import level_plans
+
+    save_levels = _script("scripts/save_levels.py")
+    out, lo, hi = str(tmp_path / "band.npz"), 3.0, 6.0
+    assert save_levels.main(["--env", "static3-v2", "--episodes", "3", "--seed", "1", "--band", str(lo), str(hi),
+                             "--batch", "4", "--out", out]) == 0
+    env, params = jaxnav.make("static3-v2")
+    lv, meta = levels.load(out, env=env, scenario="static3-v2")
+    band = meta["filter"]
+    assert meta["seed"] == 1 and meta["levels"] == 3 and band["band"] == [lo, hi] and "--band 3 6" in meta["command"]
+    idx = np.array(band["episode_indices"])
+    assert len(idx) == 3 and np.all(np.diff(idx) > 0) and band["candidates"] % 4 == 0 and band["candidates"] > idx[-1]
+    assert 3 <= band["in_band"] <= band["candidates"] and band["acceptance"] == band["in_band"] / band["candidates"]
+    assert "plan_levels" in band["method"]
+    plans = level_plans.plan_levels(params, lv)
+    assert plans["solvable"].all() and np.all((plans["shortest"] >= lo) & (plans["shortest"] <= hi))
+    # The kept levels are the episode levels of the recorded indices, and every candidate before the last
+    # kept one that was left out lies outside the band (the first N, in order).
+    keys = rollouts.episode_keys(1, band["candidates"])  # drawn as the script draws them, 4 at a time
+    every = jax.tree.map(lambda *x: np.concatenate(x), *[rollouts.episode_levels(env, params, keys[k:k + 4])
+                                                         for k in range(0, len(keys), 4)])
+    jax.tree.map(np.testing.assert_array_equal, lv, levels.take(every, idx))
+    all_plans = level_plans.plan_levels(params, every)
+    inside = np.flatnonzero(all_plans["solvable"] & (all_plans["shortest"] >= lo) & (all_plans["shortest"] <= hi))
+    assert len(inside) == band["in_band"]
+    np.testing.assert_array_equal(inside[:3], idx)
+    assert save_levels.main(["--env", "static3-v2", "--episodes", "3", "--band", "6", "5", "--out", out]) == 2
+    assert save_levels.main(["--env", "static3-v2", "--survey", "--band", "3", "6"]) == 2
+    assert save_levels.main(["--env", "static3-v2", "training-v2", "--band", "3", "6", "--out", out]) == 2
+    assert save_levels.main(["--env", "static3-v2", "--episodes", "3", "--band", "99", "100", "--batch", "4",
+                             "--max-candidates", "4", "--out", str(tmp_path / "none.npz")]) == 1
+    assert "only 0 of 4 candidates" in capsys.readouterr().err and not os.path.exists(tmp_path / "none.npz")
+
+
 def _rewrite(src, dst, change):
     with np.load(src) as data:
         arrays = {k: data[k] for k in data.files}
