@@ -84,3 +84,17 @@ python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
   --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo
 python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2_ppo/eval.json \
   results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
+
+# Density at equal trip length (issue 35; results/levels/README.md): the four static scenarios' level
+# sets whose every shortest path l-hat lies in one band, [4.0, 5.0] m, chosen from the levels alone
+# (the survey below) and committed in ebeb392 before any agent flew them; then every v2 agent and the
+# map-aware reference on them, in one evaluation, and the verdict tables.
+python scripts/save_levels.py --survey --env static1-v2 training-v2 static2-v2 static3-v2 --episodes 2000 --seed 0
+for s in static1-v2 training-v2 static2-v2 static3-v2; do
+  python scripts/save_levels.py --env "$s" --episodes 1000 --seed 0 --band 4.0 5.0 --out "results/levels/$s-band.npz"
+done
+python eval.py --levels results/levels/static1-v2-band.npz results/levels/training-v2-band.npz \
+  results/levels/static2-v2-band.npz results/levels/static3-v2-band.npz --algos tao_td3 td3 sac td3_stacked ppo \
+  --policies results/policies/v2 results/policies/v2/tao_td3_h1 results/policies/v2_peers/ppo-training-v2 \
+  --out results/eval/v2_density
+python scripts/density_table.py results/eval/v2_density/eval.json > results/tables_v2_density.md
