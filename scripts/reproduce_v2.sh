@@ -85,6 +85,13 @@ python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
 python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2_ppo/eval.json \
   results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
 
+# The ceiling among moving obstacles (issue 35): the clairvoyant reference, holding still and the
+# proven-avoidable share on dynamic-v2, beside every v2 agent and the peer PPO (the clairvoyant's
+# settings fixed in f77fa6d before this run).
+python eval.py --episodes 3000 --env dynamic-v2 --algos tao_td3 td3 sac td3_stacked ppo --clairvoyant \
+  --policies results/policies/v2 results/policies/v2/tao_td3_h1 results/policies/v2_peers/ppo-training-v2 \
+  --out results/eval/v2_ceiling
+
 # Density at equal trip length (issue 35; results/levels/README.md): the four static scenarios' level
 # sets whose every shortest path l-hat lies in one band, [4.0, 5.0] m, chosen from the levels alone
 # (the survey below) and committed in ebeb392 before any agent flew them; then every v2 agent and the
