@@ -1,5 +1,6 @@
-"""Census of episode ends: contacts, visibility, the recorder against `rollouts`, and the classes
-on hand-built maps where the answer is known."""
+"""Census of episode ends: contacts, visibility, the sensor's sector, the recorder against
+`rollouts` (window policies and the two references' actors), and the classes on hand-built maps
+where the answer is known (who closed the gap with a moving obstacle)."""
 import itertools
 import re
 
@@ -10,6 +11,7 @@ import pytest
 from test_env import ENV, empty_state
 
 import jaxnav
+from jaxnav.env import level_plans
 from jaxnav.rl import agents, census, policies, rollouts
 from jaxnav.rl.census import Record
 
@@ -104,6 +106,49 @@ def test_visible_slots_match_a_float64_reference_on_generated_maps():
     assert not np.any(got[:, :M] & ~np.asarray(states.active))
 
 
+def sector_ref(state, params, per_edge=500):
+    """float64, per obstacle slot: (sure, maybe) that some point of its polygon lies in the sensor's
+    sector, from points sampled along its edges every <= 8 mm (a polygon meets the sector iff its
+    boundary does or it holds the UAV): sure, a sample inside the sector shrunk by 1 cm; maybe, one
+    inside it grown by 1 cm."""
+    st = jax.device_get(state)
+    p, yaw = np.asarray(st.pos, np.float64), float(st.yaw)
+    R, phi = float(params.max_range), float(params.fov_half_angle)
+    sure, maybe = np.zeros(M, bool), np.zeros(M, bool)
+    s = np.linspace(0.0, 1.0, per_edge)[:, None]
+    for j in np.flatnonzero(st.active):
+        ring = np.asarray(st.centres[j], np.float64) + np.asarray(st.shapes[j, :st.num_vertices[j]], np.float64)
+        pts = np.concatenate([a + s * (b - a) for a, b in zip(ring, np.roll(ring, -1, axis=0))]) - p
+        d = np.linalg.norm(pts, axis=1)
+        bearing = np.abs((np.arctan2(pts[:, 1], pts[:, 0]) - yaw + np.pi) % (2 * np.pi) - np.pi)
+        slack = 0.01 / np.maximum(d, 0.01)  # 1 cm across the bounding rays
+        sure[j] = np.any((d <= R - 0.01) & (bearing <= phi - slack))
+        maybe[j] = np.any((d <= R + 0.01) & (bearing <= phi + slack))
+    return sure, maybe
+
+
+def test_sector_slots_match_a_float64_reference_and_hold_every_visible_obstacle():
+    env, _ = jaxnav.make("static3-v0")
+    n = 0
+    for fov, R in ((np.pi / 2, 3.0), (np.pi / 5, 5.0), (2.6, 2.0)):  # half-plane, narrow, wider than a half-plane
+        params = jaxnav.make("static3-v0", fov_half_angle=fov, max_range=R)[1]
+        _, states = jax.jit(jax.vmap(env.reset_env, in_axes=(0, None)))(jax.random.split(jax.random.PRNGKey(7), 16),
+                                                                         params)
+        both = jax.jit(jax.vmap(lambda s: (census.sector_slots(env, s, params), census.visible_slots(env, s, params))))
+        got, vis = map(np.asarray, both(states))
+        assert got.shape == (16, M) and got.dtype == bool
+        inside = outside = 0
+        for i in range(16):
+            sure, maybe = sector_ref(jax.tree.map(lambda x: x[i], states), params)
+            assert np.all(sure <= got[i]) and np.all(got[i] <= maybe), (fov, R, i, sure, got[i], maybe)
+            n += int(np.sum(maybe != sure))
+            inside += int(got[i].sum())
+            outside += int(np.sum(np.asarray(states.active[i]) & ~got[i]))
+        assert inside > 16 and outside > 16, (fov, R, inside, outside)  # both answers are common
+        assert not np.any(vis[:, :M] & ~got)  # the first hit of a beam lies in the sector
+    assert n < 6  # the reference is rarely unsure
+
+
 # ---------------------------------------------------------------- recorder = rollouts
 
 
@@ -129,10 +174,55 @@ def test_record_episodes_replays_rollouts_episode_for_episode():
         assert rec.visible[e, :L + 1, M].any()  # walls are seen
         # The final step's contacts explain the collision, and only a collision has contacts.
         assert (rec.hit[e].any() or rec.hit_wall[e]) == rec.collision[e]
+        assert not np.any(rec.visible[e, :L + 1, :M] & ~rec.sector[e, :L + 1])  # seen implies in the sector
     out = census.classify(rec)
     assert sum(out["counts"].values()) == 16
     assert out["counts"]["goal"] == int(rec.goal.sum())
     assert sum(out["counts"][c] for c in census.COLLISION_CLASSES) == int(rec.collision.sum())
+    # Static maps: every obstacle collision is static and closed by the UAV alone.
+    assert sum(out["split"].values()) == int(rec.collision.sum())
+    hits = out["slot"] >= 0
+    assert hits.any() and set(out["motion"][hits]) == {"static"} and set(out["mover"][hits]) == {"uav"}
+    assert np.all(out["closed_obstacle"][hits] == 0.0) and np.all(out["closed_uav"][hits] > 0.0)
+
+
+def reference_episodes(name, episodes, steps, seed=0):
+    env, params = jaxnav.make(name, max_steps_in_episode=steps)
+    keys = rollouts.episode_keys(seed, episodes)
+    plans = level_plans.reference_plans(params, rollouts.episode_levels(env, params, keys))
+    return env, params, keys, jax.tree.map(jnp.asarray, plans)
+
+
+@pytest.mark.slow
+def test_record_episodes_replays_the_map_aware_reference_and_static_hits_are_the_uavs():
+    env, params, keys, plans = reference_episodes("dynamic-v2", 24, 150, seed=3)
+    ref = rollouts.evaluate_reference(env, params, keys, slots=8, plans=plans)
+    rec = jax.device_get(jax.jit(lambda k, pl: census.record_episodes(
+        env, params, census.reference_actor(params, pl), k))(keys, plans))
+    for k in ("goal", "collision", "length"):
+        np.testing.assert_array_equal(getattr(rec, k), ref[k], err_msg=k)
+    T = 150
+    steps = np.linalg.norm(np.diff(rec.pos, axis=1), axis=-1) * (np.arange(T) < rec.length[:, None])
+    np.testing.assert_allclose(steps.sum(1), ref["path_length"], rtol=1e-4, atol=1e-4)
+    out = census.classify(rec)
+    hits = out["slot"] >= 0
+    flags = rec.dynamic[hits, out["slot"][hits]]
+    np.testing.assert_array_equal(out["motion"][hits], np.where(flags, "moving", "static"))
+    static = hits & (out["motion"] == "static")
+    assert np.all(out["mover"][static] == "uav") and np.all(out["closed_obstacle"][static] == 0.0)
+    # The reference flies blind to the moving obstacles: some of them run into it.
+    assert np.sum(out["motion"] == "moving") >= 2, out["motion"]
+
+
+@pytest.mark.slow
+def test_record_episodes_replays_the_clairvoyant_reference():
+    env, params, keys, plans = reference_episodes("dynamic-v2", 6, 40, seed=1)
+    clair = rollouts.evaluate_clairvoyant(env, params, keys, slots=3, plans=plans)
+    rec = jax.device_get(jax.jit(lambda k, pl: census.record_episodes(
+        env, params, census.clairvoyant_actor(env, params, pl, k), k))(keys, plans))
+    for k in ("goal", "collision", "length"):
+        np.testing.assert_array_equal(getattr(rec, k), clair[k], err_msg=k)
+    assert len(set(rec.length.tolist())) > 1
 
 
 # ---------------------------------------------------------------- scripted episodes on hand-built maps
@@ -171,6 +261,14 @@ def test_driving_straight_into_a_visible_box_an_unseen_needle_and_a_wall():
     assert out["labels"].tolist() == ["continuous", "never", "wall"]
     np.testing.assert_array_equal(out["slot"], [0, 0, -1])
     assert out["counts"]["continuous"] == out["counts"]["never"] == out["counts"]["wall"] == 1
+    # Static boxes flown into: the UAV closed the gap (0.15 m, its step), inside the sector; the
+    # needle between two beams is inside the sector all along though never seen.
+    assert out["motion"].tolist() == ["static", "static", "wall"] and out["mover"].tolist() == ["uav", "uav", "wall"]
+    assert out["sector"].tolist() == ["inside", "inside", "wall"]
+    assert rec.sector[1, :20, 0].all()
+    np.testing.assert_allclose(out["closed_uav"][:2], 0.15, atol=1e-5)
+    assert np.all(out["closed_obstacle"][:2] == 0.0) and np.isnan(out["closed_uav"][2])
+    assert out["split"]["static/uav/inside"] == 2 and out["split"]["wall"] == 1 and sum(out["split"].values()) == 3
 
 
 def seeker(window, key):
@@ -212,6 +310,41 @@ def test_a_moving_obstacle_that_passes_out_of_view_and_rams_from_behind_is_lost(
     assert out["labels"].tolist() == ["lost", "not_looping"]
     # Standing still revisits on every step from step 20 on: one run, so not looping under either rule.
     assert out["returns"][1] == 1 and out["union_runs"][1] == 1
+
+
+def moving_box(params, pos, yaw, centre, half, velocity):
+    st = empty_state(params, pos, yaw, [8.0, 8.0], [square(*centre, half)])
+    return st.replace(dynamic=st.active, velocity=jnp.zeros((M, 2)).at[0].set(jnp.asarray(velocity, jnp.float32)))
+
+
+def test_who_closed_the_gap_with_a_moving_box_and_whether_it_lay_in_the_sector():
+    params = jaxnav.make("training", num_static=0, max_steps_in_episode=40, dynamic_noise=0.0)[1]
+    hover = lambda window, key: jnp.array([-1.0, 0.0])
+    ahead = lambda window, key: jnp.array([1.0, 0.0])
+    # A UAV holding still at (3, 5) facing +x, a 0.4 m box coming at it at 0.2 m/s (0.06 m per step):
+    # from behind (all of it at x < 2.6: outside the sector), and from ahead (inside).
+    still = [moving_box(params, [3.0, 5.0], 0.0, (2.2, 5.0), 0.2, [0.2, 0.0]),
+             moving_box(params, [3.0, 5.0], 0.0, (3.8, 5.0), 0.2, [-0.2, 0.0])]
+    rec = play(hover, still, params, 40)
+    np.testing.assert_array_equal(rec.length, [7, 7])  # gap 0.4 m, closed 0.06 m per step
+    assert rec.collision.all() and rec.hit[:, 0].all() and rec.dynamic[:, 0].all()
+    assert not rec.sector[0, :8, 0].any() and rec.sector[1, :8, 0].all()
+    out = census.classify(rec)
+    assert out["motion"].tolist() == ["moving"] * 2 and out["mover"].tolist() == ["obstacle"] * 2
+    assert out["sector"].tolist() == ["outside", "inside"]
+    assert out["labels"].tolist() == ["never", "continuous"]
+    np.testing.assert_array_equal(out["closed_uav"], [0.0, 0.0])
+    np.testing.assert_allclose(out["closed_obstacle"], 0.06, atol=1e-5)
+    np.testing.assert_allclose(out["clear_before"], 0.24, atol=1e-5)
+    assert out["split"]["moving/obstacle/outside"] == out["split"]["moving/obstacle/inside"] == 1
+    # Flying at 0.15 m per step into a box that drifts across the UAV's path at 0.05 m/s: the UAV's
+    # motion closed the gap (0.15 m), the box's barely (its side slides along the UAV, 1.5 cm a step).
+    drift = play(ahead, [moving_box(params, [1.05, 5.0], 0.0, (3.0, 4.9), 0.3, [0.0, 0.05])], params, 40)
+    assert drift.collision[0] and drift.hit[0, 0]
+    d = census.classify(drift)
+    assert (d["motion"][0], d["mover"][0], d["sector"][0]) == ("moving", "uav", "inside")
+    np.testing.assert_allclose(d["closed_uav"][0], 0.15, atol=1e-5)
+    assert abs(d["closed_obstacle"][0]) < 0.02
 
 
 @pytest.mark.slow
@@ -282,12 +415,32 @@ def test_classify_picks_the_first_slot_prefers_obstacles_to_walls_and_reads_only
     # 2: a collision at step 3 (a short window): seen at 0 and 2 only -> wraparound.
     vis[2, [0, 2], 7] = True
     hit[2, 7] = True
-    rec = Record(pos=np.zeros((E, T + 1, 2)), visible=vis, hit=hit, hit_wall=np.array([False, True, False, False]),
-                 goal=np.array([False, False, False, True]), collision=np.array([True, True, True, False]),
-                 length=np.array([40, 10, 3, 12]))
+    # Who closed the gap: slot 2 of episode 0 moves and closed 0.05 m against the UAV's 0.02 m; slot 0
+    # of episode 1 a tie (0.03 m each: the UAV's); slot 7 of episode 2 static. Sector on the step
+    # before the collision only (row L - 1): episode 0's slot 2, not episode 2's slot 7 (row 2).
+    sector = np.zeros((E, T + 1, M), bool)
+    sector[0, 39, 2] = sector[2, :2, 7] = sector[2, 3, 7] = True
+    dynamic = np.zeros((E, M), bool)
+    dynamic[:2, :3] = True
+    before, uav, obstacle = (np.full((E, M), 0.3) for _ in range(3))
+    uav[0, 2], obstacle[0, 2] = 0.28, 0.25
+    uav[1, 0] = obstacle[1, 0] = 0.27
+    uav[2, 7] = 0.15
+    rec = Record(pos=np.zeros((E, T + 1, 2)), visible=vis, sector=sector, hit=hit,
+                 hit_wall=np.array([False, True, False, False]), goal=np.array([False, False, False, True]),
+                 collision=np.array([True, True, True, False]), length=np.array([40, 10, 3, 12]), dynamic=dynamic,
+                 clear_before=before, clear_uav=uav, clear_obstacle=obstacle)
     out = census.classify(rec)
     assert out["labels"].tolist() == ["late", "never", "wraparound", "goal"]
     np.testing.assert_array_equal(out["slot"], [2, 0, 7, -1])
+    assert out["motion"].tolist() == ["moving", "moving", "static", ""]
+    assert out["mover"].tolist() == ["obstacle", "uav", "uav", ""]
+    assert out["sector"].tolist() == ["inside", "outside", "outside", ""]
+    np.testing.assert_allclose(out["closed_uav"][:3], [0.02, 0.03, 0.15])
+    np.testing.assert_allclose(out["closed_obstacle"][:3], [0.05, 0.03, 0.0])
+    assert np.isnan(out["closed_uav"][3]) and np.isnan(out["clear_before"][3])
+    assert out["split"] == {**{c: 0 for c in census.SPLIT_CLASSES}, "moving/obstacle/inside": 1,
+                            "moving/uav/outside": 1, "static/uav/outside": 1}
     assert census.classify(rec, history=40)["labels"][0] == "wraparound"
     assert census.classify(rec, history=1)["labels"][0] == "continuous"
     bad = rec._replace(hit=np.zeros((E, M), bool), hit_wall=np.zeros(E, bool))
@@ -325,6 +478,15 @@ def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
     per = rollouts.evaluate(env, params, hp, jax.tree.map(lambda x: x[1:], stacked), rollouts.episode_keys(0, 5))
     assert res["length"] == per["length"][0].tolist()
     assert [lab == "goal" for lab in res["labels"]] == per["goal"][0].tolist()
+    # The map-aware reference alongside (no policies at all), on the same episodes as evaluate_reference's.
+    table = tmp_path / "census.md"
+    assert cli.main(["--algos", "--references", "reference", "--env", "static1-v0", "--episodes", "5", "--batch", "2",
+                     "--out", str(out), "--table", str(table)]) == 0
+    ref = json.loads(out.read_text())["results"]["static1-v0"]["reference"]
+    assert ref["length"] == rollouts.evaluate_reference(env, params, rollouts.episode_keys(0, 5))["length"].tolist()
+    assert sum(ref["split"].values()) == sum(ref["counts"][c] for c in census.COLLISION_CLASSES)
+    assert len(ref["closed_uav"]) == len(ref["sector"]) == 5
+    assert "| static1-v0 | reference |" in table.read_text() and "moving · obstacle · outside" in table.read_text()
     assert cli.main(["--policies", str(tmp_path / "missing")]) == 2
     assert cli.main(["--policies", pol, "--env", "mars"]) == 2
     assert cli.main(["--policies", pol, "--policy-seed", "2"]) == 2
