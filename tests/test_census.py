@@ -160,6 +160,8 @@ def test_record_episodes_replays_rollouts_episode_for_episode():
     keys = rollouts.episode_keys(2, 16)
     eps = jax.device_get(jax.jit(lambda k: rollouts.rollouts(env, params, pol, k, hp.history))(keys))
     rec = jax.device_get(jax.jit(lambda k: census.record_episodes(env, params, pol, k, hp.history))(keys))
+    streamed = jax.device_get(jax.jit(lambda k: census.stream_records(env, params, pol, k, 5, hp.history))(keys))
+    assert_same_records(streamed, rec)
     np.testing.assert_array_equal(rec.length, eps.length)
     np.testing.assert_array_equal(rec.goal, eps.goal)
     np.testing.assert_array_equal(rec.collision, eps.collision)
@@ -186,6 +188,16 @@ def test_record_episodes_replays_rollouts_episode_for_episode():
     assert np.all(out["closed_obstacle"][hits] == 0.0) and np.all(out["closed_uav"][hits] > 0.0)
 
 
+def assert_same_records(a, b):
+    for field in Record._fields:
+        x, y = np.asarray(getattr(a, field)), np.asarray(getattr(b, field))
+        assert x.shape == y.shape, field
+        if x.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-5, err_msg=field)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=field)
+
+
 def reference_episodes(name, episodes, steps, seed=0):
     env, params = jaxnav.make(name, max_steps_in_episode=steps)
     keys = rollouts.episode_keys(seed, episodes)
@@ -201,6 +213,9 @@ def test_record_episodes_replays_the_map_aware_reference_and_static_hits_are_the
         env, params, census.reference_actor(params, pl), k))(keys, plans))
     for k in ("goal", "collision", "length"):
         np.testing.assert_array_equal(getattr(rec, k), ref[k], err_msg=k)
+    streamed = jax.device_get(jax.jit(lambda k, pl: census.stream_records(
+        env, params, census.reference_actor(params, pl), k, 5))(keys, plans))
+    assert_same_records(streamed, rec)
     T = 150
     steps = np.linalg.norm(np.diff(rec.pos, axis=1), axis=-1) * (np.arange(T) < rec.length[:, None])
     np.testing.assert_allclose(steps.sum(1), ref["path_length"], rtol=1e-4, atol=1e-4)
@@ -218,8 +233,8 @@ def test_record_episodes_replays_the_map_aware_reference_and_static_hits_are_the
 def test_record_episodes_replays_the_clairvoyant_reference():
     env, params, keys, plans = reference_episodes("dynamic-v2", 6, 40, seed=1)
     clair = rollouts.evaluate_clairvoyant(env, params, keys, slots=3, plans=plans)
-    rec = jax.device_get(jax.jit(lambda k, pl: census.record_episodes(
-        env, params, census.clairvoyant_actor(env, params, pl, k), k))(keys, plans))
+    rec = jax.device_get(jax.jit(lambda k, pl: census.stream_records(  # as scripts/census.py records it
+        env, params, census.clairvoyant_actor(env, params, pl, k), k, 4))(keys, plans))
     for k in ("goal", "collision", "length"):
         np.testing.assert_array_equal(getattr(rec, k), clair[k], err_msg=k)
     assert len(set(rec.length.tolist())) > 1

@@ -14,8 +14,9 @@ tested) and records, per step, where the UAV was, which obstacles its (noiseless
 saw and which lay inside its sector, and what the final step hit and how. `policy` is a window
 policy or any `rollouts.Actor`: `reference_actor` and `clairvoyant_actor` build the two
 references' for a batch of episodes (tested equal to `rollouts.evaluate_reference`'s and
-`evaluate_clairvoyant`'s episodes). `classify` (NumPy, on the host) names every episode's end;
-its docstring gives the exact rules.
+`evaluate_clairvoyant`'s episodes). `stream_records` records the same episodes through slots
+that refill as soon as an episode ends (`scripts/census.py` runs it). `classify` (NumPy, on the
+host) names every episode's end; its docstring gives the exact rules.
 """
 from __future__ import annotations
 
@@ -235,29 +236,95 @@ def reference_actor(params: EnvParams, plans: reference.Plan) -> rollouts.Actor:
     return rollouts.state_actor(lambda state, key, episode: reference.act(plans, state, params, index=episode))
 
 
-def clairvoyant_actor(env: NavEnv, params: EnvParams, plans: reference.Plan, keys: jax.Array,
+def clairvoyant_actor(env: NavEnv, params: EnvParams, plans: reference.Plan, keys: jax.Array, states=None,
                       steps: int | None = None) -> rollouts.Actor:
     """The clairvoyant reference's actor for the episodes of `keys` (E, 2), built as
     `rollouts.evaluate_clairvoyant` builds it: episode i flies `plans` (stack, (E,)) at index i,
-    with its obstacles' future forecast from its reset state and step chain (the second half of
-    key i) over `steps` + `clairvoyant.HORIZON` steps (`steps` static, default the time limit).
-    The forecast is made in `init`, so the memory is (the kept sequence (HORIZON, 2), the future
-    (steps + HORIZON, M, 2)); `act` reads the HORIZON rows from the state's step count on."""
+    with its obstacles' future forecast up front from its reset state (`states`, an `EnvState`
+    with a leading (E,) axis; default `rollouts.episode_starts` of the keys) and its step chain
+    (the second half of key i), over `steps` + `clairvoyant.HORIZON` steps (`steps` static,
+    default the time limit): futures (E, steps + HORIZON, M, 2). Its memory is the kept
+    sequence (HORIZON, 2); `act` reads the HORIZON rows of the future from the state's step count on."""
     T = int(params.max_steps_in_episode) if steps is None else steps
-    H = clairvoyant.HORIZON
+    H, E = clairvoyant.HORIZON, keys.shape[0]
+    if states is None:
+        states = rollouts.episode_starts(env, params, keys, E)[1]
     chains = jax.vmap(jax.random.split)(keys)[:, 1]
-
-    def init(obs0, state, episode):
-        return clairvoyant.initial_memory(), clairvoyant.forecast(env, params, state, chains[episode], T + H)
+    futures = jax.lax.map(lambda c: clairvoyant.forecast(env, params, c[0], c[1], T + H), (states, chains),
+                          batch_size=min(E, 500))
 
     def act(memory, state, key, episode):
-        kept, future = memory
+        future = jax.lax.dynamic_slice_in_dim(futures[episode], state.time, H)
         plan = jax.tree.map(lambda a: a[episode], plans)
-        action, kept = clairvoyant.act(plan, state, jax.lax.dynamic_slice_in_dim(future, state.time, H), kept, key,
-                                       params)
-        return action, (kept, future)
+        return clairvoyant.act(plan, state, future, memory, key, params)
 
-    return rollouts.Actor(init=init, act=act, observe=lambda memory, obs: memory)
+    return rollouts.Actor(init=lambda obs0, state, episode: clairvoyant.initial_memory(), act=act,
+                          observe=lambda memory, obs: memory)
+
+
+def stream_records(env: NavEnv, params: EnvParams, policy, keys: jax.Array, slots: int, history: int | None = None,
+                   max_steps: int | None = None, starts=None) -> Record:
+    """The episodes of `record_episodes(env, params, policy, keys, history, max_steps)` (E = keys'
+    (E, 2) leading axis), recorded through `slots` parallel slots, each starting the next episode
+    as soon as its own ends (the loop of `rollouts.stream_actor`: the same starts, step keys and
+    episode indices) -> the same Record with a leading (E,) axis (tested). A batch of episodes no
+    longer waits for its slowest one, which matters for a costly actor (the clairvoyant's). Every
+    episode's buffers (E, T + 1, ...) are carried through the loop, rows written at [episode, t].
+    `starts`: `rollouts.episode_starts(env, params, keys, slots)` when the caller already has it."""
+    T = int(params.max_steps_in_episode) if max_steps is None else max_steps
+    actor = as_actor(policy, history)
+    E, S, M = keys.shape[0], min(slots, keys.shape[0]), env.max_obstacles
+    obs0s, states0 = rollouts.episode_starts(env, params, keys, S) if starts is None else starts
+    chains = jax.vmap(jax.random.split)(keys)[:, 1]
+    first = jax.lax.map(lambda st: (visible_slots(env, st, params), sector_slots(env, st, params)), states0,
+                        batch_size=S)
+    inf = jnp.full((E + 1, M), jnp.inf)  # row E collects what is not an episode's (idle slots)
+    buf = Record(pos=jnp.zeros((E + 1, T + 1, 2)).at[:E, 0].set(states0.pos),
+                 visible=jnp.zeros((E + 1, T + 1, M + 1), bool).at[:E, 0].set(first[0]),
+                 sector=jnp.zeros((E + 1, T + 1, M), bool).at[:E, 0].set(first[1]),
+                 hit=jnp.zeros((E + 1, M), bool), hit_wall=jnp.zeros(E + 1, bool), goal=jnp.zeros(E + 1, bool),
+                 collision=jnp.zeros(E + 1, bool), length=jnp.zeros(E + 1, jnp.int32),
+                 dynamic=jnp.zeros((E + 1, M), bool).at[:E].set(states0.dynamic),
+                 clear_before=inf, clear_uav=inf, clear_obstacle=inf)
+    init, act, observe = jax.vmap(actor.init), jax.vmap(actor.act), jax.vmap(actor.observe)
+
+    def start(idx):  # (S,) episode indices -> fresh slots
+        episode = jnp.minimum(idx, E - 1)
+        obs0, state = jax.tree.map(lambda a: a[episode], (obs0s, states0))
+        return dict(state=state, memory=init(obs0, state, episode), key=chains[episode], idx=idx,
+                    t=jnp.zeros(S, jnp.int32))
+
+    def measure(old, new):
+        edges = env.obstacle_segments(new, params)
+        hit, wall = env.contacts(old.pos, new, params, edges)
+        return (hit, wall, visible_slots(env, new, params, edges), sector_slots(env, new, params, edges),
+                *step_clearances(env, old, new, params))
+
+    def step(carry):
+        slot, buf, next_idx = carry
+        chain = jax.vmap(lambda k: jax.random.split(k, 3))(slot["key"])  # (S, 3, 2): next chain, actor's, step's
+        action, memory = act(slot["memory"], slot["state"], chain[:, 1], jnp.minimum(slot["idx"], E - 1))
+        obs, new, _, done, info = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))(
+            chain[:, 2], slot["state"], action, params)
+        hit, wall, vis, sec, before, uav, obstacle = jax.vmap(measure)(slot["state"], new)
+        t = jnp.minimum(slot["t"] + 1, T)
+        row, col = jnp.minimum(slot["idx"], E), info["collision"]
+        buf = Record(pos=buf.pos.at[row, t].set(new.pos), visible=buf.visible.at[row, t].set(vis),
+                     sector=buf.sector.at[row, t].set(sec), hit=buf.hit.at[row].set(hit & col[:, None]),
+                     hit_wall=buf.hit_wall.at[row].set(wall & col), goal=buf.goal.at[row].set(info["goal"]),
+                     collision=buf.collision.at[row].set(col), length=buf.length.at[row].set(t), dynamic=buf.dynamic,
+                     clear_before=buf.clear_before.at[row].set(before), clear_uav=buf.clear_uav.at[row].set(uav),
+                     clear_obstacle=buf.clear_obstacle.at[row].set(obstacle))
+        ended = (done | (t >= T)) & (slot["idx"] < E)
+        # Each ended slot takes the next episode in order; past the last one it idles (idx = E).
+        idx = jnp.where(ended, jnp.minimum(next_idx + jnp.cumsum(ended) - 1, E), slot["idx"])
+        going = dict(state=new, memory=observe(memory, obs), key=chain[:, 0], idx=idx, t=t)
+        pick = lambda fresh, old: jnp.where(ended.reshape((S,) + (1,) * (old.ndim - 1)), fresh, old)
+        return jax.tree.map(pick, start(idx), going), buf, next_idx + jnp.sum(ended)
+
+    carry = (start(jnp.arange(S)), buf, jnp.int32(S))
+    buf = jax.lax.while_loop(lambda c: jnp.any(c[0]["idx"] < E), step, carry)[1]
+    return jax.tree.map(lambda x: x[:E], buf)
 
 
 # ---------------------------------------------------------------- host-side classification
