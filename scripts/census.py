@@ -39,6 +39,7 @@ import time
 
 import jax
 import numpy as np
+from jax.sharding import PartitionSpec
 
 import jaxnav
 from jaxnav.env import level_plans, worlds
@@ -48,46 +49,46 @@ COLUMNS = ("goal",) + census.COLLISION_CLASSES + census.TIMEOUT_CLASSES
 REFERENCES = ("reference", "clairvoyant")  # --references: the map-aware one and the clairvoyant one
 
 
-@functools.partial(jax.jit, static_argnames=("env", "hp", "max_steps"))
-def _record(policy_params, env_params, keys, env, hp, max_steps):
-    return census.record_episodes(env, env_params, policies.policy_fn(hp, policy_params), keys, hp.history,
-                                  max_steps=max_steps)
-
-
-@functools.partial(jax.jit, static_argnames=("env", "kind", "max_steps"))
-def _record_reference(plans, env_params, keys, env, kind, max_steps):
-    if kind == "reference":
-        actor = census.reference_actor(env_params, plans)
-    else:
-        actor = census.clairvoyant_actor(env, env_params, plans, keys, max_steps)
-    return census.record_episodes(env, env_params, actor, keys, max_steps=max_steps)
-
-
-def record(env, env_params, controller, keys, batch: int) -> census.Record:
-    """All episodes of `keys` (E, 2), `batch` at a time (the last batch padded), episodes sharded
-    over the local devices -> Record of NumPy arrays with a leading (E,) axis. `controller`: a
-    policy's (hp, params of one seed), or a name of `REFERENCES`, whose plans are made for each
-    batch's levels (`rollouts.episode_levels`, `level_plans.reference_plans`: the levels and plans
-    of `rollouts.evaluate_reference`)."""
-    E = keys.shape[0]
-    B = min(batch, E)
-    sharding = training.seed_sharding(B)
-    T = int(env_params.max_steps_in_episode)
-    parts = []
-    for lo in range(0, E, B):
-        chunk = keys[lo:lo + B]
-        n = chunk.shape[0]
-        if n < B:
-            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], B - n, axis=0)])
-        if isinstance(controller, str):
-            plans = level_plans.reference_plans(env_params, rollouts.episode_levels(env, env_params, chunk))
-            rec = _record_reference(jax.device_put(plans, sharding), env_params, jax.device_put(chunk, sharding),
-                                    env, controller, T)
+@functools.partial(jax.jit, static_argnames=("env", "controller", "slots", "max_steps", "sharding"))
+def _stream(policy_params, plans, env_params, keys, env, controller, slots, max_steps, sharding):
+    """Each device records its own block of episodes (rows of keys and plans) through `slots` slots."""
+    def block(policy_params, plans, env_params, keys):
+        starts = rollouts.episode_starts(env, env_params, keys, min(slots, keys.shape[0]))
+        if controller == "reference":
+            actor = census.reference_actor(env_params, plans)
+        elif controller == "clairvoyant":
+            actor = census.clairvoyant_actor(env, env_params, plans, keys, starts[1], max_steps)
         else:
-            hp, policy_params = controller
-            rec = _record(policy_params, env_params, jax.device_put(chunk, sharding), env, hp, T)
-        parts.append(jax.tree.map(lambda x: np.asarray(x)[:n], jax.device_get(rec)))
-    return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+            actor = census.as_actor(policies.policy_fn(controller, policy_params), controller.history)
+        return census.stream_records(env, env_params, actor, keys, slots, max_steps=max_steps, starts=starts)
+
+    same, rows = PartitionSpec(), sharding.spec
+    return training.on_each_device(block, sharding, (same, rows, same, rows))(policy_params, plans, env_params, keys)
+
+
+def record(env, env_params, controller, keys, slots: int, plans=None) -> census.Record:
+    """All episodes of `keys` (E, 2), split into one block per local device (padded by repeating
+    the last episode), each device's recorded through `slots` slots that refill as soon as an
+    episode ends (`census.stream_records`) -> Record of NumPy arrays with a leading (E,) axis.
+    `controller`: a policy's (hp, params of one seed), or a name of `REFERENCES`, which flies
+    `plans` (`reference_plans`, (E,))."""
+    E = keys.shape[0]
+    D = len(jax.devices())
+    n = -(-E // D) * D
+    pad = lambda x: np.concatenate([x, np.repeat(x[-1:], n - E, axis=0)]) if n > E else x
+    sharding = training.seed_sharding(n)
+    hp, policy_params = (controller, None) if isinstance(controller, str) else controller
+    plans = None if plans is None else jax.device_put(jax.tree.map(pad, plans), sharding)
+    rec = _stream(policy_params, plans, env_params, jax.device_put(pad(keys), sharding), env, hp,
+                  min(slots, n // sharding.mesh.size), int(env_params.max_steps_in_episode), sharding)
+    return jax.tree.map(lambda x: np.asarray(x)[:E], jax.device_get(rec))
+
+
+def reference_plans(env, env_params, keys):
+    """The map-aware reference's plan of every episode's level -> `reference.Plan` (E,), NumPy:
+    the levels and plans of `rollouts.evaluate_reference` (`rollouts.episode_levels`,
+    `level_plans.reference_plans`)."""
+    return level_plans.reference_plans(env_params, rollouts.episode_levels(env, env_params, keys))
 
 
 def _metres(x) -> list:
@@ -122,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="a revisit is of a position held at least this many steps before")
     p.add_argument("--count", type=int, default=3, help="separate returns that make a timeout looping")
     p.add_argument("--loop-rule", choices=("anchor", "union"), default="anchor", help="see census.classify")
-    p.add_argument("--batch", type=int, default=500, help="episodes per compiled call")
+    p.add_argument("--batch", type=int, default=500,
+                   help="parallel slots per device (each takes the next episode as soon as its own ends)")
     p.add_argument("--out", default=os.path.join("results", "eval", "census.json"))
     p.add_argument("--table", default=None, help="also write the printed markdown tables to this file")
     args = p.parse_args(argv)
@@ -162,11 +164,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{algo}: {what}; census on {', '.join(targets)}", file=sys.stderr)
     for name in dict.fromkeys(n for *_, targets in loaded.values() for n in targets):
         env, env_params = jaxnav.make(name)
+        plans = None
         for algo, (controller, meta, targets) in loaded.items():
             if name not in targets:
                 continue
             t0 = time.time()
-            rec = record(env, env_params, controller, keys, args.batch)
+            if isinstance(controller, str) and plans is None:  # one plan per level, for both references
+                plans = reference_plans(env, env_params, keys)
+            rec = record(env, env_params, controller, keys, args.batch, plans if isinstance(controller, str) else None)
             out = census.classify(rec, args.history, args.radius, args.gap, args.count, args.loop_rule)
             report["results"].setdefault(name, {})[algo] = {
                 "counts": out["counts"], "split": out["split"], "labels": out["labels"].tolist(),

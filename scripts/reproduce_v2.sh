@@ -84,3 +84,10 @@ python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
   --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo
 python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2_ppo/eval.json \
   results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
+# Who hit whom among moving obstacles (issue 35, part 2): seed 0 of every v2 agent and the peer PPO,
+# the map-aware reference and the clairvoyant one (settings fixed in f77fa6d) on the Monte Carlo's
+# 3,000 dynamic-v2 episodes: collisions static or moving, who closed the gap, inside the sensor's sector.
+python scripts/census.py --policies results/policies/v2 results/policies/v2/tao_td3_h1 \
+  results/policies/v2_peers/ppo-training-v2 --algos tao_td3 td3 sac td3_stacked ppo \
+  --references reference clairvoyant --env dynamic-v2 --episodes 3000 --seed 0 --policy-seed 0 \
+  --out results/eval/census_v2_dynamic.json --table results/tables_v2_census_dynamic.md
