@@ -55,9 +55,9 @@ def _stream(policy_params, plans, env_params, keys, env, controller, slots, max_
     def block(policy_params, plans, env_params, keys):
         starts = rollouts.episode_starts(env, env_params, keys, min(slots, keys.shape[0]))
         if controller == "reference":
-            actor = census.reference_actor(env_params, plans)
+            actor = rollouts.reference_actor(env_params, plans)
         elif controller == "clairvoyant":
-            actor = census.clairvoyant_actor(env, env_params, plans, keys, starts[1], max_steps)
+            actor = rollouts.clairvoyant_actor(env, env_params, plans, keys, starts[1], max_steps)
         else:
             actor = census.as_actor(policies.policy_fn(controller, policy_params), controller.history)
         return census.stream_records(env, env_params, actor, keys, slots, max_steps=max_steps, starts=starts)

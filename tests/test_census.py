@@ -210,11 +210,11 @@ def test_record_episodes_replays_the_map_aware_reference_and_static_hits_are_the
     env, params, keys, plans = reference_episodes("dynamic-v2", 24, 150, seed=3)
     ref = rollouts.evaluate_reference(env, params, keys, slots=8, plans=plans)
     rec = jax.device_get(jax.jit(lambda k, pl: census.record_episodes(
-        env, params, census.reference_actor(params, pl), k))(keys, plans))
+        env, params, rollouts.reference_actor(params, pl), k))(keys, plans))
     for k in ("goal", "collision", "length"):
         np.testing.assert_array_equal(getattr(rec, k), ref[k], err_msg=k)
     streamed = jax.device_get(jax.jit(lambda k, pl: census.stream_records(
-        env, params, census.reference_actor(params, pl), k, 5))(keys, plans))
+        env, params, rollouts.reference_actor(params, pl), k, 5))(keys, plans))
     assert_same_records(streamed, rec)
     T = 150
     steps = np.linalg.norm(np.diff(rec.pos, axis=1), axis=-1) * (np.arange(T) < rec.length[:, None])
@@ -234,7 +234,7 @@ def test_record_episodes_replays_the_clairvoyant_reference():
     env, params, keys, plans = reference_episodes("dynamic-v2", 6, 40, seed=1)
     clair = rollouts.evaluate_clairvoyant(env, params, keys, slots=3, plans=plans)
     rec = jax.device_get(jax.jit(lambda k, pl: census.stream_records(  # as scripts/census.py records it
-        env, params, census.clairvoyant_actor(env, params, pl, k), k, 4))(keys, plans))
+        env, params, rollouts.clairvoyant_actor(env, params, pl, k), k, 4))(keys, plans))
     for k in ("goal", "collision", "length"):
         np.testing.assert_array_equal(getattr(rec, k), clair[k], err_msg=k)
     assert len(set(rec.length.tolist())) > 1

@@ -12,7 +12,7 @@ obstacle's close the gap on the fatal step, and did the obstacle lie inside the 
 `record_episodes` plays exactly the episodes of `rollouts.rollouts` (same keys, same key use;
 tested) and records, per step, where the UAV was, which obstacles its (noiseless) rangefinder
 saw and which lay inside its sector, and what the final step hit and how. `policy` is a window
-policy or any `rollouts.Actor`: `reference_actor` and `clairvoyant_actor` build the two
+policy or any `rollouts.Actor`: `rollouts.reference_actor` and `rollouts.clairvoyant_actor` build the two
 references' for a batch of episodes (tested equal to `rollouts.evaluate_reference`'s and
 `evaluate_clairvoyant`'s episodes). `stream_records` records the same episodes through slots
 that refill as soon as an episode ends (`scripts/census.py` runs it). `classify` (NumPy, on the
@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav.env import clairvoyant, geometry, reference
+from jaxnav.env import geometry
 from jaxnav.env.navenv import EnvParams, EnvState, NavEnv
 from jaxnav.rl import rollouts
 
@@ -227,39 +227,6 @@ def record_episodes(env: NavEnv, params: EnvParams, policy, keys: jax.Array, his
         return record_from(env, params, actor, k_steps, obs0, state, history, T, episode)
 
     return jax.vmap(one)(keys, jnp.arange(keys.shape[0]))
-
-
-def reference_actor(params: EnvParams, plans: reference.Plan) -> rollouts.Actor:
-    """The map-aware reference's actor for a batch of episodes: episode i flies `plans` (a stack,
-    leading (E,) axis; `level_plans.reference_plans` of the episodes' levels) at index i, as
-    `rollouts.evaluate_reference` does. Memory-less; reads the state."""
-    return rollouts.state_actor(lambda state, key, episode: reference.act(plans, state, params, index=episode))
-
-
-def clairvoyant_actor(env: NavEnv, params: EnvParams, plans: reference.Plan, keys: jax.Array, states=None,
-                      steps: int | None = None) -> rollouts.Actor:
-    """The clairvoyant reference's actor for the episodes of `keys` (E, 2), built as
-    `rollouts.evaluate_clairvoyant` builds it: episode i flies `plans` (stack, (E,)) at index i,
-    with its obstacles' future forecast up front from its reset state (`states`, an `EnvState`
-    with a leading (E,) axis; default `rollouts.episode_starts` of the keys) and its step chain
-    (the second half of key i), over `steps` + `clairvoyant.HORIZON` steps (`steps` static,
-    default the time limit): futures (E, steps + HORIZON, M, 2). Its memory is the kept
-    sequence (HORIZON, 2); `act` reads the HORIZON rows of the future from the state's step count on."""
-    T = int(params.max_steps_in_episode) if steps is None else steps
-    H, E = clairvoyant.HORIZON, keys.shape[0]
-    if states is None:
-        states = rollouts.episode_starts(env, params, keys, E)[1]
-    chains = jax.vmap(jax.random.split)(keys)[:, 1]
-    futures = jax.lax.map(lambda c: clairvoyant.forecast(env, params, c[0], c[1], T + H), (states, chains),
-                          batch_size=min(E, 500))
-
-    def act(memory, state, key, episode):
-        future = jax.lax.dynamic_slice_in_dim(futures[episode], state.time, H)
-        plan = jax.tree.map(lambda a: a[episode], plans)
-        return clairvoyant.act(plan, state, future, memory, key, params)
-
-    return rollouts.Actor(init=lambda obs0, state, episode: clairvoyant.initial_memory(), act=act,
-                          observe=lambda memory, obs: memory)
 
 
 def stream_records(env: NavEnv, params: EnvParams, policy, keys: jax.Array, slots: int, history: int | None = None,

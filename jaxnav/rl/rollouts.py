@@ -243,8 +243,8 @@ def evaluate_reference(env: NavEnv, params: EnvParams, keys: jax.Array, levels: 
 @functools.partial(jax.jit, static_argnames=("env", "slots"))
 def _stream_reference(env, params, keys, levels, plans, slots):
     """`stream_actor` for the reference: each slot acts on its state and reads its level's plan by index."""
-    actor = state_actor(lambda state, key, episode: reference.act(plans, state, params, index=episode))
-    return stream_actor(env, params, actor, keys, episode_starts(env, params, keys, slots, levels), slots)
+    return stream_actor(env, params, reference_actor(params, plans), keys,
+                        episode_starts(env, params, keys, slots, levels), slots)
 
 
 def evaluate_clairvoyant(env: NavEnv, params: EnvParams, keys: jax.Array, levels: Level | None = None,
@@ -263,18 +263,7 @@ def _stream_clairvoyant(env, params, keys, levels, plans, slots, steps):
     """`stream_actor` for the clairvoyant: every episode's obstacle future (`steps` + HORIZON steps,
     steps = the time limit) is forecast up front; each slot reads its episode's by index."""
     starts = episode_starts(env, params, keys, slots, levels)
-    chains = jax.vmap(jax.random.split)(keys)[:, 1]
-    H = clairvoyant.HORIZON
-    futures = jax.lax.map(lambda c: clairvoyant.forecast(env, params, c[0], c[1], steps + H),
-                          (starts[1], chains), batch_size=slots)  # (E, T + H, M, 2)
-
-    def act(memory, state, key, episode):
-        future = jax.lax.dynamic_slice_in_dim(futures[episode], state.time, H)
-        plan = jax.tree.map(lambda a: a[episode], plans)
-        return clairvoyant.act(plan, state, future, memory, key, params)
-
-    actor = Actor(init=lambda obs0, state, episode: clairvoyant.initial_memory(), act=act,
-                  observe=lambda memory, obs: memory)
+    actor = clairvoyant_actor(env, params, plans, keys, starts[1], steps)
     return stream_actor(env, params, actor, keys, starts, slots)
 
 
@@ -300,3 +289,36 @@ def _levels_and_plans(env, params, keys, levels, plans):
     elif num_levels(levels) != keys.shape[0]:
         raise ValueError(f"{num_levels(levels)} levels for {keys.shape[0]} episode keys; give one key per level")
     return levels, level_plans.reference_plans(params, levels) if plans is None else plans
+
+
+def reference_actor(params: EnvParams, plans: reference.Plan) -> Actor:
+    """The map-aware reference's actor for a batch of episodes: episode i flies `plans` (a stack,
+    leading (E,) axis; `level_plans.reference_plans` of the episodes' levels) at index i: the one
+    `evaluate_reference` flies. Memory-less; reads the state."""
+    return state_actor(lambda state, key, episode: reference.act(plans, state, params, index=episode))
+
+
+def clairvoyant_actor(env: NavEnv, params: EnvParams, plans: reference.Plan, keys: jax.Array, states=None,
+                      steps: int | None = None) -> Actor:
+    """The clairvoyant reference's actor for the episodes of `keys` (E, 2), the one
+    `evaluate_clairvoyant` flies: episode i flies `plans` (stack, (E,)) at index i,
+    with its obstacles' future forecast up front from its reset state (`states`, an `EnvState`
+    with a leading (E,) axis; default `episode_starts` of the keys) and its step chain
+    (the second half of key i), over `steps` + `clairvoyant.HORIZON` steps (`steps` static,
+    default the time limit): futures (E, steps + HORIZON, M, 2). Its memory is the kept
+    sequence (HORIZON, 2); `act` reads the HORIZON rows of the future from the state's step count on."""
+    T = int(params.max_steps_in_episode) if steps is None else steps
+    H, E = clairvoyant.HORIZON, keys.shape[0]
+    if states is None:
+        states = episode_starts(env, params, keys, E)[1]
+    chains = jax.vmap(jax.random.split)(keys)[:, 1]
+    futures = jax.lax.map(lambda c: clairvoyant.forecast(env, params, c[0], c[1], T + H), (states, chains),
+                          batch_size=min(E, 500))
+
+    def act(memory, state, key, episode):
+        future = jax.lax.dynamic_slice_in_dim(futures[episode], state.time, H)
+        plan = jax.tree.map(lambda a: a[episode], plans)
+        return clairvoyant.act(plan, state, future, memory, key, params)
+
+    return Actor(init=lambda obs0, state, episode: clairvoyant.initial_memory(), act=act,
+                          observe=lambda memory, obs: memory)
