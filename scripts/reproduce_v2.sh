@@ -84,6 +84,13 @@ python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
   --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo
 python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2_ppo/eval.json \
   results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
+python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=5242880" \
+  "results/eval/v2_ppo/eval.json:ppo steps=20971520"
+# Goal rate against environment steps and wall-clock, every agent (REPORT: "At convergence")
+python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
+  --peers results/runs/v2_peers/ppo-training-v2 \
+  --evals results/eval/v2 results/eval/v2_td3_stacked results/eval/v2_tao_td3_h1 results/eval/v2_ppo \
+  --scenario training-v2 --out results/figures/v2/convergence.png --table results/tables_v2_cost.md
 
 # The ceiling among moving obstacles (issue 35): the clairvoyant reference, holding still and the
 # proven-avoidable share on dynamic-v2, beside every v2 agent and the peer PPO (the clairvoyant's

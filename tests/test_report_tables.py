@@ -3,21 +3,16 @@
 import csv
 import json
 import os
-import subprocess
-import sys
 
+import in_process
 import numpy as np
 import pytest
 
 from jaxnav.rl.statistics import METRICS, across_seeds
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
 
 def _run(*args):
-    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "report_tables.py"), *args],
-                         capture_output=True, text=True, check=True)
-    return out.stdout
+    return in_process.run("scripts/report_tables.py", *args).stdout
 
 
 def _row(text, heading, scenario):
@@ -175,13 +170,11 @@ def test_several_eval_files_side_by_side(tmp_path):
                   if line.startswith("| scenario"))
     assert header == "| scenario | tao_td3 history=1 | td3 | td3_stacked |"
     plot = tmp_path / "variants.png"
-    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), variants, "--out", str(plot)],
-                   check=True, capture_output=True)
+    in_process.run("scripts/plot_eval.py", variants, "--out", plot)
     assert plot.stat().st_size > 10_000
 
     other = write("other", ["sac"], 0.5, episodes=60)
-    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "report_tables.py"), "--eval", main, other],
-                         capture_output=True, text=True)
+    out = in_process.run("scripts/report_tables.py", "--eval", main, other, check=False)
     assert out.returncode != 0 and "60 episodes" in out.stderr
 
 
@@ -204,8 +197,7 @@ def test_a_report_from_before_world_versions_lines_up_with_a_versioned_one(tmp_p
 
 
 def _compare(*args, check=True):
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "compare_runs.py"), *args],
-                          capture_output=True, text=True, check=check)
+    return in_process.run("scripts/compare_runs.py", *args, check=check)
 
 
 def _welch_reference(a, b):
@@ -348,16 +340,12 @@ def test_an_old_report_beside_a_planned_one_and_compare_runs_on_spl(tmp_path):
 
 def test_plot_eval_draws_old_and_planned_reports(tmp_path):
     out = tmp_path / "planned.png"
-    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), _planned_report(tmp_path),
-                    "--out", str(out)],
-                   check=True, capture_output=True)
+    in_process.run("scripts/plot_eval.py", _planned_report(tmp_path), "--out", out)
     assert out.stat().st_size > 10_000
     old = tmp_path / "old.json"
     old.write_text(json.dumps({"episodes": 30, "seed": 0, "results": {"a": {"td3": {"summary": {
         m: across_seeds(0.5 + np.arange(3) / 100) for m in METRICS}}}}}))
-    subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "plot_eval.py"), str(old),
-                    "--out", str(tmp_path / "old.png")],
-                   check=True, capture_output=True)
+    in_process.run("scripts/plot_eval.py", old, "--out", tmp_path / "old.png")
 
 
 def test_memory_ablation_reprints_a_file_with_the_paired_change(tmp_path):
@@ -370,8 +358,7 @@ def test_memory_ablation_reprints_a_file_with_the_paired_change(tmp_path):
     path = tmp_path / "ablation.json"
     path.write_text(json.dumps({"policies": "P", "episodes": 30, "seed": 0, "results": {"dynamic-v2": {
         "20": full, "1": cut, "paired": {"goal_only_with_full": 0.1, "goal_only_with_least": 0.02}}}}))
-    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "memory_ablation.py"), "--from", str(path)],
-                         capture_output=True, text=True, check=True).stdout
+    out = in_process.run("scripts/memory_ablation.py", "--from", path).stdout
     lines = out.splitlines()
     change = {m: across_seeds(np.subtract(cut[m], full[m])) for m in full}
     assert f"| dynamic-v2 | 20 | {np.mean(full['goal_rate']):.3f} ± {across_seeds(full['goal_rate'])['ci95']:.3f} |" \
@@ -382,3 +369,33 @@ def test_memory_ablation_reprints_a_file_with_the_paired_change(tmp_path):
     assert change["goal_rate"]["ci95"] < across_seeds(full["goal_rate"])["ci95"] / 5  # why the pairing matters
     assert change["velocity"]["n"] == 2  # a seed with no success has no velocity to compare
     assert "| dynamic-v2 | won only with 20 / only with 1 | 0.100 / 0.020 of episodes | | | |" in lines
+
+
+def test_wall_minutes_follow_the_progress_lines_across_a_resume(tmp_path):
+    log = tmp_path / "stdout.log"
+    log.write_text("td3: 2 seeds x 400 episodes on training-v2 (world v2) -> RUNS/x (--resume: no checkpoint yet, "
+                   "starting at episode 0)\n"
+                   "episode    100/400    1.00 ep/s  ETA   5.0 min  eval goal 0.1\n"
+                   "episode    200/400    2.00 ep/s  ETA   1.7 min  eval goal 0.2\n"
+                   "episode    300/400    2.00 ep/s  ETA   0.8 min  eval goal 0.2\n"  # lost at the stop
+                   "td3: 2 seeds x 400 episodes on training-v2 (world v2) -> RUNS/x (resuming at episode 200)\n"
+                   "episode    300/400    0.50 ep/s  ETA   3.3 min  eval goal 0.3\n"
+                   "episode    400/400    1.00 ep/s  ETA   0.0 min  eval goal 0.4\n")
+    minutes = in_process.load("scripts/plot_convergence.py").wall_minutes(str(log))
+    # 100 s, then 100 s (200 episodes at 2/s), then from 200 s: 200 s and 200 s
+    assert minutes == pytest.approx({100: 100 / 60, 200: 100 / 60, 300: 300 / 60, 400: 300 / 60})
+
+
+@pytest.mark.skipif(not os.path.isdir(os.path.join(os.path.dirname(os.path.dirname(__file__)), "results", "runs")),
+                    reason="needs the committed runs")
+def test_convergence_figure_and_cost_table_from_the_committed_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    table = tmp_path / "cost.md"
+    in_process.run("scripts/plot_convergence.py", "--ours", "results/runs/v2/tao_td3", "--peers",
+                   "results/runs/v2_peers/ppo-training-v2", "--evals", "results/eval/v2", "results/eval/v2_ppo",
+                   "--out", tmp_path / "c.png", "--table", table)
+    assert (tmp_path / "c.png").stat().st_size > 10_000
+    rows = {line.split(" | ")[0][2:]: line for line in table.read_text().splitlines() if line.startswith("| ")}
+    assert "| 174 min |" in rows["tao_td3"]  # REPORT's provenance: 152.5 + 21.2 min
+    assert "0.841 ± 0.039" in rows["tao_td3"] and "at 5.2M" in rows["ppo"] and "at 21.0M" in rows["ppo"]
+    assert in_process.run("scripts/plot_convergence.py", "--out", tmp_path / "x.png", check=False).returncode == 2

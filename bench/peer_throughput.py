@@ -1,0 +1,76 @@
+"""Training throughput of the peer agents (scripts/peer_agents.py's programs): environment steps
+per second for all seeds at once, and the wall-clock that each budget of the PPO ladder would take.
+
+    python bench/peer_throughput.py                          # ppo, ppo_window, ppo_tao; 10 seeds
+    python bench/peer_throughput.py --agents ppo_tao --updates 2 --repeats 3
+
+Each agent's program is `peer_training.Runner`'s chunk, as the runs use it, with `--updates`
+rejax updates (PPO: 256 envs x 128 steps each) per seed instead of a run's 80; the first call
+(compilation) is not timed, then the median of `--repeats` calls, each from the same initial state.
+A chunk returns the train state and the episode totals, so XLA keeps all of its work. Needs rejax
+(`pip install -e '.[peers]'`).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+
+from jaxnav.rl import distributed
+
+distributed.use_every_core()  # as scripts/peer_agents.py: one host device per core
+
+import jax  # noqa: E402
+
+from jaxnav.rl import peer_training  # noqa: E402
+from jaxnav.timing import median_time  # noqa: E402
+
+
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor() or "unknown CPU"
+
+
+def steps_per_second(agent: str, env: str, seeds: int, updates: int, repeats: int) -> tuple[float, float]:
+    """-> (median seconds of one chunk, environment steps per second for all seeds)."""
+    settings = peer_training.SETTINGS[agent]
+    unit = settings.get("num_envs", 1) * settings.get("num_steps", 1)
+    steps = unit * updates
+    config = peer_training.PeerConfig(agent=agent, env=env, seeds=seeds, total_steps=steps, log_every=steps,
+                                      chunk_logs=1, budgets=(steps,))
+    runner = peer_training.Runner(config)
+    ts = runner.init()
+    seconds = median_time(runner.chunk, ts, repeats=repeats)
+    return seconds, steps * seeds / seconds
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agents", nargs="+", default=["ppo", "ppo_window", "ppo_tao"],
+                   choices=[a for a in peer_training.AGENTS if a.startswith("ppo")])
+    p.add_argument("--env", default="training-v2")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--updates", type=int, default=4, help="rejax updates per timed chunk (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=3)
+    args = p.parse_args(argv)
+    for name in ("seeds", "updates", "repeats"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    print(f"{cpu_model()}, {os.cpu_count()} cores, {jax.device_count()} host devices, jax {jax.__version__}; "
+          f"{args.seeds} seeds on {args.env}, {args.updates} updates a chunk, median of {args.repeats}")
+    ladder = peer_training.PeerConfig().budgets
+    base = None
+    for agent in args.agents:
+        seconds, rate = steps_per_second(agent, args.env, args.seeds, args.updates, args.repeats)
+        base = base or rate
+        budgets = ", ".join(f"{b / 1e6:.1f}M: {b * args.seeds / rate / 3600:.1f} h" for b in ladder)
+        print(f"{agent:<11} {seconds:8.2f} s a chunk  {rate:9,.0f} steps/s ({base / rate:5.1f}x the first's time)  "
+              f"projected for {args.seeds} seeds: {budgets}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
