@@ -467,15 +467,12 @@ def test_classify_picks_the_first_slot_prefers_obstacles_to_walls_and_reads_only
 
 @pytest.mark.slow
 def test_census_cli_end_to_end_and_bad_input(tmp_path, capsys):
-    import importlib.util
     import json
-    import os
     import shutil
 
-    spec = importlib.util.spec_from_file_location(
-        "census_cli", os.path.join(os.path.dirname(__file__), "..", "scripts", "census.py"))
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    import in_process
+
+    cli = in_process.load("scripts/census.py")
     hp = agents.HParams(algorithm="td3")
     stacked = jax.vmap(lambda k: policies.policy_params(agents.init(k, hp).params, hp))(
         jax.random.split(jax.random.PRNGKey(0), 2))

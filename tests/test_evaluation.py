@@ -221,13 +221,9 @@ def test_eval_cli_end_to_end_and_bad_input(tmp_path):
 
 
 def test_bench_latency_times_one_action_of_a_policy():
-    import importlib.util
-    import os
+    import in_process
 
-    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "bench", "latency.py")
-    spec = importlib.util.spec_from_file_location("bench_latency", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = in_process.load("bench/latency.py")
     hp = agents.HParams(algorithm="td3", feature_sizes=(8,), head_sizes=(8,))
     params = policies.policy_params(agents.init(jax.random.PRNGKey(0), hp).params, hp)
     for stepwise in (True, False):

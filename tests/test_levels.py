@@ -1,8 +1,8 @@
 """Levels: reset = reset_to_level(sample_level), level files and their checks, evaluation on saved levels."""
-import importlib.util
 import json
 import os
 
+import in_process
 import jax
 import numpy as np
 import pytest
@@ -13,13 +13,6 @@ from jaxnav.env.navenv import NavEnv
 from jaxnav.rl import agents, policies, rollouts
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, *name.split("/")))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +67,7 @@ def test_save_levels_band_keeps_the_first_solvable_levels_in_the_band(tmp_path, 
     in episode order, drawn in batches; the meta records the filter."""
     from jaxnav.env import level_plans
 
-    save_levels = _script("scripts/save_levels.py")
+    save_levels = in_process.load("scripts/save_levels.py")
     out, lo, hi = str(tmp_path / "band.npz"), 3.0, 6.0
     assert save_levels.main(["--env", "static3-v2", "--episodes", "3", "--seed", "1", "--band", str(lo), str(hi),
                              "--batch", "4", "--out", out]) == 0
@@ -169,7 +162,7 @@ def test_evaluation_on_saved_levels_gives_the_seeded_numbers(tmp_path, capsys):
     pol = str(tmp_path / "pol" / "td3")
     policies.save_policies(pol, stacked, {}, "td3", {"world": "v1"})
     out = str(tmp_path / "static1-v1.npz")
-    assert _script("scripts/save_levels.py").main(
+    assert in_process.load("scripts/save_levels.py").main(
         ["--env", "static1-v1", "--episodes", "5", "--seed", "4", "--out", out]) == 0
     env, params = jaxnav.make("static1-v1")
     lv, meta = levels.load(out, env=env, scenario="static1-v1")

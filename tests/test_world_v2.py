@@ -5,6 +5,8 @@ Checked on 10,000 maps per scenario with the conservative test (`planning.reacha
 lattice), on a sample with the exact check (`mapstats.reachable`, shapely), and against v1 on the
 same keys (the obstacles are v1's).
 """
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,11 +18,17 @@ from jaxnav.env import geometry, mapstats, planning, worlds
 SCENARIOS = ["static1", "training", "static2", "static3", "dynamic"]
 
 
+@functools.cache
+def samplers(env):
+    """The jitted level samplers of a world's env, (batched, single): one program each for all
+    five scenarios, which differ only in their params (traced)."""
+    return jax.jit(jax.vmap(env.sample_level, in_axes=(0, None))), jax.jit(env.sample_level)
+
+
 def levels(name, n, seed, chunk=2_000):
     env, params = jaxnav.make(name)
-    sample = jax.jit(jax.vmap(env.sample_level, in_axes=(0, None)))
     keys = jax.random.split(jax.random.key(seed), n)
-    parts = [sample(keys[i:i + chunk], params) for i in range(0, n, chunk)]
+    parts = [samplers(env)[0](keys[i:i + chunk], params) for i in range(0, n, chunk)]
     return env, params, jax.tree.map(lambda *x: jnp.concatenate(x), *parts)
 
 
@@ -33,12 +41,17 @@ def min_clearance(lv, points):
     return jnp.min(jnp.where(lv.active[:, None], d, jnp.inf), axis=0)
 
 
+# One program for every scenario: params are an argument, not a constant closed over.
+_reachable = jax.jit(jax.vmap(lambda lv, params: planning.reachable(lv, params, worlds.V2_NODES), in_axes=(0, None)))
+_start_and_goal_clearance = jax.jit(jax.vmap(lambda lv: min_clearance(lv, jnp.stack([lv.start, lv.goal]))))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_every_map_is_solvable(name):
     env, params, lvs = levels(f"{name}-v2", 10_000, 0)
-    reach = jax.jit(jax.vmap(lambda lv: planning.reachable(lv, params, worlds.V2_NODES)))
-    assert all(bool(jnp.all(reach(jax.tree.map(lambda x: x[i:i + 2_000], lvs)))) for i in range(0, 10_000, 2_000))
+    assert all(bool(jnp.all(_reachable(jax.tree.map(lambda x: x[i:i + 2_000], lvs), params)))
+               for i in range(0, 10_000, 2_000))
     # Start and goal keep v1's rules, except on the maps that fall back to the farthest node.
     goal, start = np.asarray(lvs.goal), np.asarray(lvs.start)
     lo, hi = params.spawn_margin, params.map_size - params.spawn_margin
@@ -48,7 +61,7 @@ def test_every_map_is_solvable(name):
     assert on_node.mean() <= 0.35, on_node.mean()  # static3, the densest: 26% of maps
     dist = np.linalg.norm(goal - start, axis=1)
     assert np.mean(dist < params.min_start_goal_dist - 1e-5) <= 0.08  # static3: 6.3%
-    clear = np.asarray(jax.jit(jax.vmap(lambda lv: min_clearance(lv, jnp.stack([lv.start, lv.goal]))))(lvs))
+    clear = np.asarray(_start_and_goal_clearance(lvs))
     assert np.all(clear[:, 0] >= params.clearance - 1e-5)
     assert np.all(clear[~on_node, 1] >= params.clearance - 1e-5)
     if name != "dynamic":  # a node's clearance holds for the static obstacles only
@@ -91,7 +104,7 @@ def test_obstacles_are_v1s():
 def test_batched_equals_single():
     env, params, lvs = levels("training-v2", 4, 3)
     for i in range(4):
-        one = jax.jit(env.sample_level)(jax.random.split(jax.random.key(3), 4)[i], params)
+        one = samplers(env)[1](jax.random.split(jax.random.key(3), 4)[i], params)
         np.testing.assert_array_equal(np.asarray(one.goal), np.asarray(lvs.goal[i]))
         np.testing.assert_array_equal(np.asarray(one.start), np.asarray(lvs.start[i]))
 

@@ -18,6 +18,7 @@ holds one policy folder per configuration, named by its label, listed in `policy
 """
 from __future__ import annotations
 
+import collections
 import csv
 import dataclasses
 import itertools
@@ -148,8 +149,75 @@ def seed_keys(config: RunConfig) -> jax.Array:
     return jnp.tile(keys, (len(config.settings()), 1))
 
 
+class Programs:
+    """The jitted programs of one static structure (the agent's static settings, the scenario,
+    the evaluation's size, the seeds and their devices), shared by every `Run` with it: a sweep of
+    runs, or a resumed run, traces each program once per process. Tunable settings are traced
+    rows, so runs that differ only in them share the programs; `progress` is the host's reporter
+    of whichever run called last (runs call one at a time)."""
+
+    def __init__(self, hp: agents.HParams, env_name: str, world: str, eval_episodes: int, seeds: int,
+                 sharding: NamedSharding):
+        self.seeds, self.sharding = seeds, sharding
+        env, params = jaxnav.make(env_name)
+        # In-training evaluation on `training` of the run's own world version.
+        _, eval_params = jaxnav.make(f"training-{world}", env=env)
+        self.trainer = training.make_train(hp, env, params, eval_params, eval_episodes)
+        each, tr = self._each, self.trainer
+        self.init = jax.jit(each(tr.init))
+        self.chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp),
+                             static_argnums=1)
+        self.blocks = jax.jit(self._train_and_evaluate, static_argnums=(3, 4))
+        self.progress: Callable[[int, dict], None] | None = None
+
+    def _each(self, fn):
+        """`fn` vmapped over rows, each device running its own rows (devices never wait for each other)."""
+        return distributed.on_each_device(jax.vmap(fn), self.sharding)
+
+    def _train_and_evaluate(self, ts, hp, keys, blocks: int, block: int):
+        """`blocks` x (`block` episodes, then an evaluation on keys[b]) in one program; after each
+        evaluation the host's `progress` sees the rows' mean rates (no host round trip)."""
+        each, tr, seeds = self._each, self.trainer, self.seeds
+        chunk = each(lambda ts, hp: tr.train_chunk(ts, block, hp))
+        evaluate = each(tr.evaluate)
+
+        def one(ts, key):
+            ts, log = chunk(ts, hp)
+            ev = evaluate(ts.agent.params, key)
+            if _prints_inside(blocks):
+                jax.debug.callback(self.report, ts.episode.min(), _summary(ev, seeds))
+            return ts, (log, ev)
+
+        ts, (log, ev) = jax.lax.scan(one, ts, keys)
+        # log: (blocks, rows, block) -> (rows, blocks * block), as `chunk` gives it
+        return ts, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1).reshape(x.shape[1], -1), log), ev
+
+    def report(self, episode, summary) -> None:
+        if self.progress is not None:
+            self.progress(int(episode), {k: np.asarray(v) for k, v in summary.items()})
+
+
+_PROGRAMS: collections.OrderedDict[tuple, Programs] = collections.OrderedDict()
+_PROGRAMS_KEPT = 8  # the most recently used structures; older ones are dropped with their executables
+
+
+def programs_for(config: RunConfig, hp: agents.HParams, sharding: NamedSharding) -> Programs:
+    """The shared `Programs` of `config`'s static structure: `hp`'s static fields (its tree
+    structure, not its tunable values), the scenario, the evaluation's size, the seeds and their
+    devices. Built on first use."""
+    key = (jax.tree.structure(hp), config.env, config.world, config.eval_episodes, config.seeds, sharding)
+    if key in _PROGRAMS:
+        _PROGRAMS.move_to_end(key)
+    else:
+        _PROGRAMS[key] = Programs(hp, config.env, config.world, config.eval_episodes, config.seeds, sharding)
+        while len(_PROGRAMS) > _PROGRAMS_KEPT:
+            _PROGRAMS.popitem(last=False)
+    return _PROGRAMS[key]
+
+
 class Run:
-    """Compiled functions for one config, shared by training, resuming and tests."""
+    """One config's training: its settings as traced rows on the devices, and the compiled
+    programs of its static structure (`Programs`, shared by runs of the same structure)."""
 
     def __init__(self, config: RunConfig, devices=None):
         config.validate()
@@ -160,49 +228,24 @@ class Run:
         self.hp = config.hparams(config.settings()[0])
         # Every run, sweep or not, passes its settings as traced rows: one code path.
         self.row_hp = self.shard(config.row_hparams())
-        env, params = jaxnav.make(config.env)
-        # In-training evaluation on `training` of the run's own world version.
-        _, eval_params = jaxnav.make(f"training-{config.world}", env=env)
-        self.trainer = training.make_train(self.hp, env, params, eval_params, config.eval_episodes)
-        each, tr = self._each, self.trainer
-        self._init = jax.jit(each(tr.init))
-        self._chunk = jax.jit(lambda ts, n, hp: each(lambda ts, hp: tr.train_chunk(ts, n, hp))(ts, hp),
-                              static_argnums=1)
-        self._blocks = jax.jit(self._train_and_evaluate, static_argnums=(3, 4))
-        self.progress = None  # called by the program after each evaluation (see `run`)
+        self.programs = programs_for(config, self.hp, self.sharding)
+        self.trainer = self.programs.trainer
 
-    def _train_and_evaluate(self, ts, hp, keys, blocks: int, block: int):
-        """`blocks` x (`block` episodes, then an evaluation on keys[b]) in one program; after each
-        evaluation the host's `progress` sees the rows' mean rates (no host round trip)."""
-        each, tr, seeds = self._each, self.trainer, self.config.seeds
-        chunk = each(lambda ts, hp: tr.train_chunk(ts, block, hp))
-        evaluate = each(tr.evaluate)
+    @property
+    def progress(self) -> Callable[[int, dict], None] | None:
+        """Called by the program after each evaluation (see `run`)."""
+        return self.programs.progress
 
-        def one(ts, key):
-            ts, log = chunk(ts, hp)
-            ev = evaluate(ts.agent.params, key)
-            if _prints_inside(blocks):
-                jax.debug.callback(self._report, ts.episode.min(), _summary(ev, seeds))
-            return ts, (log, ev)
-
-        ts, (log, ev) = jax.lax.scan(one, ts, keys)
-        # log: (blocks, rows, block) -> (rows, blocks * block), as `chunk` gives it
-        return ts, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1).reshape(x.shape[1], -1), log), ev
+    @progress.setter
+    def progress(self, fn: Callable[[int, dict], None] | None) -> None:
+        self.programs.progress = fn
 
     def report_on_return(self, episode: int, ev: dict) -> None:
         """The progress of a one-block program, from its evaluation `ev` {name: (1, rows)} on the
         host: the program ends with that evaluation, so the line comes at the same moment as from
         inside, and the program holds no host callback, which JAX's persistent compilation cache
         refuses to keep (so restarts and repeated runs with `chunk_episodes == eval_every` reuse it)."""
-        self._report(episode, _summary({k: v[0] for k, v in ev.items()}, self.config.seeds))
-
-    def _each(self, fn):
-        """`fn` vmapped over rows, each device running its own rows (devices never wait for each other)."""
-        return distributed.on_each_device(jax.vmap(fn), self.sharding)
-
-    def _report(self, episode, summary):
-        if self.progress is not None:
-            self.progress(int(episode), {k: np.asarray(v) for k, v in summary.items()})
+        self.programs.report(episode, _summary({k: v[0] for k, v in ev.items()}, self.config.seeds))
 
     def train_and_evaluate(self, ts: training.TrainState, first_episode: int, blocks: int, block: int
                            ) -> tuple[training.TrainState, dict, dict]:
@@ -210,7 +253,7 @@ class Run:
         -> ts, log {name: (rows, blocks * block)}, evaluations {name: (blocks, rows)}."""
         keys = jnp.stack([self.eval_keys(first_episode + (b + 1) * block) for b in range(blocks)])
         keys = distributed.place(keys, NamedSharding(self.sharding.mesh, PartitionSpec(None, *self.sharding.spec)))
-        return self._blocks(ts, self.row_hp, keys, blocks, block)
+        return self.programs.blocks(ts, self.row_hp, keys, blocks, block)
 
     def shard(self, tree) -> Any:
         """Place every leaf's seed axis on the devices (jit keeps the placement); every process
@@ -218,11 +261,11 @@ class Run:
         return distributed.place(tree, self.sharding)
 
     def initial_state(self) -> training.TrainState:
-        return self._init(self.shard(seed_keys(self.config)), self.row_hp)
+        return self.programs.init(self.shard(seed_keys(self.config)), self.row_hp)
 
     def chunk(self, ts: training.TrainState, num_episodes: int) -> tuple[training.TrainState, dict]:
         """`num_episodes` more episodes of every row -> ts, log {name: (rows, num_episodes)}."""
-        return self._chunk(ts, num_episodes, self.row_hp)
+        return self.programs.chunk(ts, num_episodes, self.row_hp)
 
     def eval_keys(self, episode: int) -> jax.Array:
         """(rows, 2), on the host: the same maps for every row at a given evaluation, independent
