@@ -131,14 +131,21 @@ def smooth(v: np.ndarray, k: int) -> np.ndarray:
     return (c[idx] - c[lo]) / (idx - lo)[:, None]
 
 
+def markers(run: dict, mc: dict, scenario: str) -> list[tuple[int | None, np.ndarray]]:
+    """The Monte Carlo results of `run`'s policies on `scenario`, if it was trained on that scenario
+    (a peer trained on dynamic-v2 has no marker on a training-v2 figure)."""
+    trained_on = run.get("env", scenario).split("-")[0]
+    return mc.get(run["label"], []) if trained_on == scenario.split("-")[0] else []
+
+
 def cost_table(runs: list[dict], mc: dict, scenario: str) -> str:
     lines = [f"| agent | seeds | environment steps per seed | wall-clock for all seeds | steps/s (all seeds) | "
              f"Monte Carlo goal on {scenario} (mean ± sd across seeds) |", "|---|---|---|---|---|---|"]
     for r in runs:
         done = ~np.isnan(r["minutes"])
         steps, minutes = r["steps"][done][-1], r["minutes"][done][-1]
-        marks = mc.get(r["label"], []) if r.get("env", scenario).split("-")[0] == scenario.split("-")[0] else []
-        cells = [f"{g.mean():.3f} ± {g.std(ddof=1):.3f}" + (f" at {b / 1e6:.1f}M" if b else "") for b, g in marks]
+        cells = [f"{g.mean():.3f} ± {g.std(ddof=1):.3f}" + (f" at {b / 1e6:.1f}M" if b else "")
+                 for b, g in markers(r, mc, scenario)]
         lines.append(f"| {r['label']} | {r['seeds']} | {steps / 1e6:.2f}M | {minutes:.0f} min | "
                      f"{steps * r['seeds'] / (minutes * 60):,.0f} | {'; '.join(cells) or '–'} |")
     return "\n".join(lines) + "\n"
@@ -168,8 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         mean = smooth(r["goal"], args.smooth).mean(1)
         for ax, x in zip(axes, (r["steps"], r["minutes"])):
             ax.plot(x, mean, style, color=color, label=f"{r['label']} ({r['seeds']} seeds)")
-        same_world = r.get("env", args.scenario).split("-")[0] == args.scenario.split("-")[0]
-        for budget, goal in (mc.get(r["label"], []) if same_world else []):
+        for budget, goal in markers(r, mc, args.scenario):
             i = len(r["steps"]) - 1 if budget is None else int(np.searchsorted(r["steps"], budget))
             if i >= len(r["steps"]) or np.isnan(r["minutes"][i]):
                 continue
