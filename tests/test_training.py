@@ -196,3 +196,23 @@ def test_nan_loss_stops_the_run_naming_episode_and_seed_and_keeps_last_good_chec
     saved = load_checkpoint(str(tmp_path), runner.initial_state())
     assert int(saved.episode[0]) == 2  # the last good chunk's checkpoint, not the poisoned one
     assert open(tmp_path / "metrics.csv").read().count("\n") == 1 + 2  # header + 2 seeds at episode 2
+
+
+def test_runs_share_programs_exactly_when_their_static_structure_matches():
+    """`experiment.programs_for`: runs that differ only in tunable settings, episodes or seed share
+    one set of compiled programs; a static setting, the scenario, the evaluation size or the seed
+    count gives programs of their own (building a Run traces nothing, so this compiles nothing)."""
+    base = dict(algorithm="td3", seeds=2, episodes=2, eval_every=2, eval_episodes=2, hp=TINY, env=MACHINERY_ENV)
+    first = Run(RunConfig(**base))
+    same = [RunConfig(**{**base, "hp": {**TINY, "actor_lr": 1e-3}}), RunConfig(**{**base, "episodes": 4}),
+            RunConfig(**{**base, "seed": 7})]
+    assert all(Run(c).programs is first.programs for c in same)
+    other = [RunConfig(**{**base, "hp": {**TINY, "head_sizes": (16, 16)}}), RunConfig(**{**base, "env": "static1-v1"}),
+             RunConfig(**{**base, "eval_episodes": 3}), RunConfig(**{**base, "seeds": 4}),
+             RunConfig(**{**base, "algorithm": "sac"})]
+    assert all(Run(c).programs is not first.programs for c in other)
+    # the progress reporter belongs to the shared programs: the run that calls sets it
+    runs = Run(RunConfig(**base)), Run(RunConfig(**{**base, "seed": 7}))
+    runs[0].progress = print
+    assert runs[1].progress is print
+    runs[1].progress = None
