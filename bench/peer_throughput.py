@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 
 from jaxnav.rl import distributed
 
@@ -22,16 +21,9 @@ distributed.use_every_core()  # as scripts/peer_agents.py: one host device per c
 
 import jax  # noqa: E402
 
+from jaxnav.env.mapstats import provenance  # noqa: E402
 from jaxnav.rl import peer_training  # noqa: E402
 from jaxnav.timing import median_time  # noqa: E402
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        return platform.processor() or "unknown CPU"
 
 
 def steps_per_second(agent: str, env: str, seeds: int, updates: int, repeats: int) -> tuple[float, float]:
@@ -59,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("seeds", "updates", "repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
-    print(f"{cpu_model()}, {os.cpu_count()} cores, {jax.device_count()} host devices, jax {jax.__version__}; "
+    print(f"{provenance()}, {os.cpu_count()} cores, {jax.device_count()} host devices, jax {jax.__version__}; "
           f"{args.seeds} seeds on {args.env}, {args.updates} updates a chunk, median of {args.repeats}")
     ladder = peer_training.PeerConfig().budgets
     base = None
