@@ -34,6 +34,7 @@ import numpy as np
 
 from jaxnav.env.render import ALGO_COLORS
 from jaxnav.rl.policies import policy_name
+from jaxnav.rl.statistics import trailing_mean
 
 PEER_COLORS = {"ppo": "black", "ppo_window": "tab:pink", "ppo_tao": "tab:brown",
                "rejax_sac": "tab:olive", "rejax_td3": "tab:cyan"}
@@ -123,14 +124,6 @@ def monte_carlo(eval_dirs: list[str], scenario: str) -> dict[str, list[tuple[int
     return out
 
 
-def smooth(v: np.ndarray, k: int) -> np.ndarray:
-    """(K, seeds) -> trailing mean over the last k rows (fewer at the start)."""
-    c = np.cumsum(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0)
-    idx = np.arange(1, len(v) + 1)
-    lo = np.maximum(idx - k, 0)
-    return (c[idx] - c[lo]) / (idx - lo)[:, None]
-
-
 def markers(run: dict, mc: dict, scenario: str) -> list[tuple[int | None, np.ndarray]]:
     """The Monte Carlo results of `run`'s policies on `scenario`, if it was trained on that scenario
     (a peer trained on dynamic-v2 has no marker on a training-v2 figure)."""
@@ -172,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         color = ALGO_COLORS.get(r["algorithm"]) or PEER_COLORS.get(r["algorithm"])
         # ours solid, a variant of ours (settings not the defaults) dotted in its algorithm's colour, peers dashed
         style = "--" if r["kind"] == "peer" else "-" if r["label"] == r["algorithm"] else ":"
-        mean = smooth(r["goal"], args.smooth).mean(1)
+        mean = trailing_mean(r["goal"], args.smooth).mean(1)
         for ax, x in zip(axes, (r["steps"], r["minutes"])):
             ax.plot(x, mean, style, color=color, label=f"{r['label']} ({r['seeds']} seeds)")
         for budget, goal in markers(r, mc, args.scenario):

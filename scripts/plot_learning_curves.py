@@ -20,6 +20,7 @@ import numpy as np
 
 from jaxnav.env.render import ALGO_COLORS as COLORS
 from jaxnav.rl.policies import algorithm_of, policy_name
+from jaxnav.rl.statistics import trailing_mean
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
 
@@ -39,14 +40,6 @@ def load(run_dir: str):
     return label, episodes, data
 
 
-def smooth(v: np.ndarray, k: int) -> np.ndarray:
-    """(K, seeds) -> trailing mean over the last k evaluations (fewer at the start)."""
-    c = np.cumsum(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0)
-    idx = np.arange(1, len(v) + 1)
-    lo = np.maximum(idx - k, 0)
-    return (c[idx] - c[lo]) / (idx - lo)[:, None]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+")
@@ -59,7 +52,7 @@ def main() -> None:
     for run in args.runs:
         label, ep, data = load(run)
         for ax, (metric, title) in zip(axes, PANELS):
-            v = smooth(data[metric], args.smooth)
+            v = trailing_mean(data[metric], args.smooth)
             algorithm = algorithm_of(label)
             color = COLORS.get(algorithm)
             ax.plot(ep, v.mean(1), color=color, label=f"{label} ({v.shape[1]} seeds)",

@@ -133,3 +133,11 @@ def test_proven_avoidable_is_the_union_of_survivals_and_rates_among_count_only_t
     assert np.isnan(statistics.rates_among(per, np.zeros(6, bool))["goal_rate"][0])
     with pytest.raises(ValueError, match="at least one controller"):
         statistics.proven_avoidable({})
+
+
+def test_trailing_mean_equals_a_plain_loop():
+    from jaxnav.rl.statistics import trailing_mean
+    v = np.random.default_rng(0).random((9, 3))
+    for k in (1, 2, 4, 20):
+        want = np.stack([v[max(0, i + 1 - k):i + 1].mean(0) for i in range(len(v))])
+        np.testing.assert_allclose(trailing_mean(v, k), want, rtol=1e-12)

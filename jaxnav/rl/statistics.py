@@ -77,6 +77,15 @@ def across_seeds(values: np.ndarray) -> dict:
             "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)), "n": n}
 
 
+def trailing_mean(values: np.ndarray, k: int) -> np.ndarray:
+    """(K, seeds) -> each row the mean of the last `k` rows up to it (fewer at the start): the
+    learning curves' smoothing."""
+    c = np.cumsum(np.vstack([np.zeros((1, values.shape[1])), values]), axis=0)
+    idx = np.arange(1, len(values) + 1)
+    lo = np.maximum(idx - k, 0)
+    return (c[idx] - c[lo]) / (idx - lo)[:, None]
+
+
 def wilson(k: int, n: int) -> tuple[float, float]:
     """Wilson score 95% interval of a binomial proportion k / n -> (low, high): scipy's
     (`binomtest(k, n).proportion_ci(method="wilson")`, no continuity correction), exactly 0 at
