@@ -31,16 +31,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=defaults.seeds, help="seeds trained together (default: %(default)s)")
     p.add_argument("--steps", type=int, default=defaults.total_steps,
                    help="environment steps per seed (default: %(default)s, the top of the ladder)")
+    p.add_argument("--until", type=int, default=None,
+                   help="stop once the run has this many steps per seed, a multiple of the 2.6M-step chunk; run "
+                        "again with a later --until (or none) to go on, to the same result (default: --steps)")
     p.add_argument("--out", required=True, help="run folder (resumed when it holds a checkpoint)")
     args = p.parse_args(argv)
     try:
         budgets = tuple(b for b in defaults.budgets if b <= args.steps) or (args.steps,)
         config = peer_training.PeerConfig(agent=args.agent, env=args.env, seeds=args.seeds, total_steps=args.steps,
                                           budgets=budgets)
+        peer_training.checked_until(config, args.until)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    peer_training.train(config, args.out, log=lambda msg: print(msg, flush=True))
+    peer_training.train(config, args.out, log=lambda msg: print(msg, flush=True), until=args.until)
     return 0
 
 

@@ -71,10 +71,10 @@ python scripts/plot_trajectories.py --policies results/policies/v2 results/polic
 # (pip install -e '.[peers]'), ten seeds each, in checkpointed chunks; each run resumes when run
 # again. Its run files go to results/runs/v2_peers/, its policies (one per budget of the ladder)
 # to results/policies/v2_peers/.
-peer_run() {  # AGENT ENV
+peer_run() {  # AGENT ENV [more flags of scripts/peer_agents.py]
   out="$RUNS/v2_peers/$1-$2"
   mkdir -p "$out" "results/runs/v2_peers/$1-$2" "results/policies/v2_peers/$1-$2"
-  python scripts/peer_agents.py --agent "$1" --env "$2" --out "$out" 2>&1 | tee -a "$out/stdout.log"
+  python scripts/peer_agents.py --agent "$1" --env "$2" "${@:3}" --out "$out" 2>&1 | tee -a "$out/stdout.log"
   cp "$out/config.json" "$out/curve.csv" "$out/chunks.csv" "results/runs/v2_peers/$1-$2/"
   sed "s#${RUNS%/}/#RUNS/#g" "$out/stdout.log" > "results/runs/v2_peers/$1-$2/stdout.log"
   cp -r "$out"/policy_* "results/policies/v2_peers/$1-$2/"
@@ -86,6 +86,13 @@ python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2
   results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
 python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=5242880" \
   "results/eval/v2_ppo/eval.json:ppo steps=20971520"
+# Memory at the budgets the machine allows (results/peers_plan.md, "Budgets of the memory
+# variants"), dynamic-v2 first; each run keeps the plan's config and stops at its budget
+peer_run ppo dynamic-v2 --until 20971520
+peer_run ppo_window dynamic-v2 --until 20971520
+peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
+peer_run ppo_window training-v2 --until 20971520
+peer_run ppo_tao training-v2 --seeds 4 --until 5242880
 # Goal rate against environment steps and wall-clock, every agent (REPORT: "At convergence")
 python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
   --peers results/runs/v2_peers/ppo-training-v2 \

@@ -38,7 +38,7 @@ def uninterrupted(runner, tmp_path_factory):
 @pytest.mark.slow
 def test_a_resumed_run_equals_the_uninterrupted_one(runner, uninterrupted, tmp_path):
     out, whole = uninterrupted
-    pt.train(tiny(), str(tmp_path), log=lambda *_: None, stop_after=1, runner=runner)
+    pt.train(tiny(), str(tmp_path), log=lambda *_: None, until=2 * UPDATE, runner=runner)  # one chunk
     with open(tmp_path / "curve.csv", "a") as f:
         f.write("0,999999999,1,0.5,0.5,0.0,1.0,1.0\n")  # a row written after the checkpoint, then a stop
     resumed = pt.train(tiny(), str(tmp_path), log=lambda *_: None, runner=runner)
@@ -89,6 +89,13 @@ def test_peer_config_refuses_what_it_cannot_chunk():
         pt.PeerConfig(total_steps=4 * UPDATE, log_every=UPDATE, chunk_logs=2, budgets=(3 * UPDATE,))
     with pytest.raises(ValueError, match="one update's steps"):
         pt.PeerConfig(total_steps=4 * 1000, log_every=1000, chunk_logs=2, budgets=())
+
+
+@pytest.mark.parametrize("until", [UPDATE, 6 * UPDATE, 0, -2 * UPDATE])
+def test_train_refuses_to_stop_between_chunks_or_past_the_run(until, tmp_path):
+    with pytest.raises(ValueError, match=r"until must be a multiple of 65,536 steps in \(0, total_steps = 131,072\]"):
+        pt.train(tiny(), str(tmp_path), until=until)
+    assert not os.listdir(tmp_path)  # refused before anything was written
 
 
 def test_peer_spec_refuses_an_unknown_network():

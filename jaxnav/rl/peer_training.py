@@ -312,11 +312,22 @@ def _drop_after(path: str, steps: int) -> None:
         writer.writerows(kept)
 
 
-def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None,
+def checked_until(config: PeerConfig, until: int | None) -> int:
+    """`until` (None: the whole run) if a run of `config` can stop there, else a ValueError."""
+    until = config.total_steps if until is None else until
+    if not isinstance(until, int) or until % config.chunk_steps or not 0 < until <= config.total_steps:
+        raise ValueError(f"until must be a multiple of {config.chunk_steps:,} steps in (0, total_steps = "
+                         f"{config.total_steps:,}], got {until!r}")
+    return until
+
+
+def train(config: PeerConfig, out: str, log=print, until: int | None = None,
           runner: Runner | None = None) -> Any:
-    """Train (or resume) the run in folder `out` -> the final state. Writes config.json,
-    curve.csv, chunks.csv, checkpoint/ and policy_<steps>/ at each budget. `stop_after`: return
-    after that many chunks of this call (to test resuming)."""
+    """Train (or resume) the run in folder `out` -> the state at `until` environment steps per
+    seed (default: `config.total_steps`). Writes config.json, curve.csv, chunks.csv, checkpoint/
+    and policy_<steps>/ at each budget. A run stopped at `until` resumes to the same result as
+    one that went on, so a long run can be taken in parts without changing its config."""
+    until = checked_until(config, until)
     os.makedirs(out, exist_ok=True)
     runner = runner or Runner(config)
     record = {"config": dataclasses.asdict(config), "rejax_settings": rejax_settings(runner.algo),
@@ -338,8 +349,7 @@ def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None
         _drop_after(os.path.join(out, name), steps)
     before = None if steps == 0 else {k: np.asarray(v) for k, v in jax.device_get(_totals(ts.env_state)).items()}
     wall = _last_wall(os.path.join(out, "chunks.csv"))
-    done = 0
-    while steps < config.total_steps and (stop_after is None or done < stop_after):
+    while steps < until:
         t0 = time.time()
         ts, totals = runner.chunk(ts)
         totals = jax.device_get(totals)
@@ -361,7 +371,6 @@ def train(config: PeerConfig, out: str, log=print, stop_after: int | None = None
         if steps in config.budgets:
             export(os.path.join(out, f"policy_{steps}"), config, ts, steps, {"wall_seconds": round(wall, 1)})
             log(f"exported {os.path.join(out, f'policy_{steps}')}")
-        done += 1
     return ts
 
 
