@@ -243,16 +243,51 @@ def test_record_episodes_replays_the_clairvoyant_reference():
 # ---------------------------------------------------------------- scripted episodes on hand-built maps
 
 
-def play(policy, states, params, max_steps):
-    """Record one episode per hand-built state (stacked) with a scripted policy."""
-    st = jax.tree.map(lambda *x: jnp.stack(x), *states)
+def ahead(window, key):
+    return jnp.array([1.0, 0.0])  # 0.15 m per step along +x
 
-    def run(st):
-        obs0 = jax.vmap(lambda s: ENV.get_obs(jax.random.PRNGKey(1), s, params))(st)
-        return jax.vmap(
-            lambda o, s: census.record_from(ENV, params, policy, jax.random.PRNGKey(0), o, s, 20, max_steps))(obs0, st)
 
-    return jax.device_get(jax.jit(run)(st))
+def hover(window, key):
+    return jnp.array([-1.0, 0.0])  # v = 0, ω = 0
+
+
+def seeker(window, key):
+    """Turn left on the spot until the goal is within 0.15 rad of the heading, then fly at it."""
+    o = window[-1]
+    psi = jnp.arctan2(2.0 * o[2] - 1.0, 2.0 * o[1] - 1.0)
+    return jnp.where(jnp.abs(psi) > 0.15, jnp.array([-1.0, 1.0]), jnp.stack([1.0, jnp.clip(psi / 0.3, -1.0, 1.0)]))
+
+
+def circle(window, key):
+    return jnp.array([1.0, 1.0])  # full speed, full turn
+
+
+def creep(window, key):
+    return jnp.array([-0.9, 0.0])  # 7.5 mm per step
+
+
+SCRIPTS = (ahead, hover, seeker, circle, creep)
+EPISODES, STEPS = 3, 120  # the most episodes and steps a scripted test flies
+
+
+@jax.jit
+def _play(script, st, params):
+    """Every scripted episode of this module by one compiled program: the script is an index
+    (traced), the episodes padded to EPISODES, the record STEPS long (params end the episode)."""
+    def one(script, s):
+        obs0 = ENV.get_obs(jax.random.PRNGKey(1), s, params)
+        policy = lambda window, key: jax.lax.switch(script, SCRIPTS, window, key)
+        return census.record_from(ENV, params, policy, jax.random.PRNGKey(0), obs0, s, 20, STEPS)
+    return jax.vmap(one)(script, st)
+
+
+def play(policy, states, params):
+    """Record one episode per hand-built state with a scripted policy (one of SCRIPTS)."""
+    n = len(states)
+    assert n <= EPISODES and int(params.max_steps_in_episode) <= STEPS
+    st = jax.tree.map(lambda *x: jnp.stack(x), *(list(states) + [states[-1]] * (EPISODES - n)))
+    rec = jax.device_get(_play(jnp.full(EPISODES, SCRIPTS.index(policy)), st, params))
+    return jax.tree.map(lambda x: x[:n], rec)
 
 
 def pattern(rec, e, slot=0):
@@ -261,12 +296,11 @@ def pattern(rec, e, slot=0):
 
 def test_driving_straight_into_a_visible_box_an_unseen_needle_and_a_wall():
     params = jaxnav.make("training", num_static=0, max_steps_in_episode=80)[1]
-    ahead = lambda window, key: jnp.array([1.0, 0.0])  # 0.15 m per step along +x
     # A needle pointing straight at the UAV lies between the two central beams (±0.5°, no beam at 0°).
     needle = [[4.0, 5.0], [7.0, 4.999], [7.0, 5.001]]
     rec = play(ahead, [empty_state(params, [1.05, 5.0], 0.0, [1.5, 8.5], [box(7.0, 8.0, 4.0, 6.0)]),
                        empty_state(params, [1.05, 5.0], 0.0, [1.5, 8.5], [needle]),
-                       empty_state(params, [5.05, 5.0], 0.0, [1.5, 1.5])], params, 80)
+                       empty_state(params, [5.05, 5.0], 0.0, [1.5, 1.5])], params)
     np.testing.assert_array_equal(rec.length, [39, 19, 32])  # as in test_env: box at 39, wall at 32; tip at x = 3.9
     assert rec.collision.all() and not rec.goal.any()
     np.testing.assert_array_equal(rec.hit[:, 0], [True, True, False])
@@ -286,13 +320,6 @@ def test_driving_straight_into_a_visible_box_an_unseen_needle_and_a_wall():
     assert out["split"]["static/uav/inside"] == 2 and out["split"]["wall"] == 1 and sum(out["split"].values()) == 3
 
 
-def seeker(window, key):
-    """Turn left on the spot until the goal is within 0.15 rad of the heading, then fly at it."""
-    o = window[-1]
-    psi = jnp.arctan2(2.0 * o[2] - 1.0, 2.0 * o[1] - 1.0)
-    return jnp.where(jnp.abs(psi) > 0.15, jnp.array([-1.0, 1.0]), jnp.stack([1.0, jnp.clip(psi / 0.3, -1.0, 1.0)]))
-
-
 def test_turning_into_a_box_seen_late_and_one_seen_lost_and_seen_again():
     params = jaxnav.make("training", num_static=0, max_steps_in_episode=80)[1]
     rec = play(seeker, [
@@ -302,7 +329,7 @@ def test_turning_into_a_box_seen_late_and_one_seen_lost_and_seen_again():
         # A box to the front-right (-22°..-68°); the goal behind it. Turning left the long way round
         # (300°) loses it after 4 turns and finds it again after 12 before flying into it.
         empty_state(params, [5.0, 5.0], 0.0, [7.12, 2.88], [box(5.35, 5.85, 4.15, 4.65)]),
-    ], params, 80)
+    ], params)
     assert rec.collision.all() and rec.hit[:, 0].all() and not rec.hit_wall.any()
     assert pattern(rec, 0) == "0" * 5 + "1" * 11  # collision at step 16
     assert pattern(rec, 1) == "1" * 4 + "0" * 8 + "1" * 8  # collision at step 20
@@ -311,13 +338,12 @@ def test_turning_into_a_box_seen_late_and_one_seen_lost_and_seen_again():
 
 def test_a_moving_obstacle_that_passes_out_of_view_and_rams_from_behind_is_lost():
     params = jaxnav.make("training", num_static=0, max_steps_in_episode=80, dynamic_noise=0.0, dynamic_speed=0.5)[1]
-    hover = lambda window, key: jnp.array([-1.0, 0.0])  # v = 0, ω = 0
     # A 10 cm box flies left-down past the UAV's left (1 m clear), bounces off the wall x = 0 and
     # comes back into the UAV from behind. A hovering UAV with nothing around times out.
     ram = empty_state(params, [0.8, 5.0], 0.0, [8.0, 8.0], [square(1.6, 6.6, 0.05)])
     ram = ram.replace(dynamic=ram.active, velocity=jnp.zeros((M, 2)).at[0].set(jnp.array([-0.4, -0.3])))
     still = empty_state(params, [5.0, 5.0], 0.0, [8.0, 8.0])
-    rec = play(hover, [ram, still], params, 80)
+    rec = play(hover, [ram, still], params)
     np.testing.assert_array_equal(rec.length, [18, 80])
     assert rec.collision[0] and rec.hit[0, 0] and not rec.collision[1] and not rec.goal.any()
     assert pattern(rec, 0) == "1" * 8 + "0" * 10
@@ -334,13 +360,11 @@ def moving_box(params, pos, yaw, centre, half, velocity):
 
 def test_who_closed_the_gap_with_a_moving_box_and_whether_it_lay_in_the_sector():
     params = jaxnav.make("training", num_static=0, max_steps_in_episode=40, dynamic_noise=0.0)[1]
-    hover = lambda window, key: jnp.array([-1.0, 0.0])
-    ahead = lambda window, key: jnp.array([1.0, 0.0])
     # A UAV holding still at (3, 5) facing +x, a 0.4 m box coming at it at 0.2 m/s (0.06 m per step):
     # from behind (all of it at x < 2.6: outside the sector), and from ahead (inside).
     still = [moving_box(params, [3.0, 5.0], 0.0, (2.2, 5.0), 0.2, [0.2, 0.0]),
              moving_box(params, [3.0, 5.0], 0.0, (3.8, 5.0), 0.2, [-0.2, 0.0])]
-    rec = play(hover, still, params, 40)
+    rec = play(hover, still, params)
     np.testing.assert_array_equal(rec.length, [7, 7])  # gap 0.4 m, closed 0.06 m per step
     assert rec.collision.all() and rec.hit[:, 0].all() and rec.dynamic[:, 0].all()
     assert not rec.sector[0, :8, 0].any() and rec.sector[1, :8, 0].all()
@@ -354,7 +378,7 @@ def test_who_closed_the_gap_with_a_moving_box_and_whether_it_lay_in_the_sector()
     assert out["split"]["moving/obstacle/outside"] == out["split"]["moving/obstacle/inside"] == 1
     # Flying at 0.15 m per step into a box that drifts across the UAV's path at 0.05 m/s: the UAV's
     # motion closed the gap (0.15 m), the box's barely (its side slides along the UAV, 1.5 cm a step).
-    drift = play(ahead, [moving_box(params, [1.05, 5.0], 0.0, (3.0, 4.9), 0.3, [0.0, 0.05])], params, 40)
+    drift = play(ahead, [moving_box(params, [1.05, 5.0], 0.0, (3.0, 4.9), 0.3, [0.0, 0.05])], params)
     assert drift.collision[0] and drift.hit[0, 0]
     d = census.classify(drift)
     assert (d["motion"][0], d["mover"][0], d["sector"][0]) == ("moving", "uav", "inside")
@@ -366,17 +390,17 @@ def test_who_closed_the_gap_with_a_moving_box_and_whether_it_lay_in_the_sector()
 def test_circling_until_timeout_is_looping_and_a_slow_straight_run_is_not():
     params = jaxnav.make("training", num_static=0, max_steps_in_episode=120)[1]
     # Full speed and full turn: a circle of radius 0.5 m every 21 steps, back at the start 5 times.
-    circle = play(lambda w, k: jnp.array([1.0, 1.0]), [empty_state(params, [5.0, 5.0], 0.0, [9.0, 9.0])], params, 120)
+    circled = play(circle, [empty_state(params, [5.0, 5.0], 0.0, [9.0, 9.0])], params)
     # 7.5 mm per step: within 0.5 m of where it was 20 steps ago (a revisit), but one run per place.
-    slow = play(lambda w, k: jnp.array([-0.9, 0.0]), [empty_state(params, [2.0, 5.0], 0.0, [2.0, 8.0])], params, 120)
-    for rec in (circle, slow):
+    slow = play(creep, [empty_state(params, [2.0, 5.0], 0.0, [2.0, 8.0])], params)
+    for rec in (circled, slow):
         assert int(rec.length[0]) == 120 and not rec.collision[0] and not rec.goal[0]
-    c, s = census.classify(circle), census.classify(slow)
+    c, s = census.classify(circled), census.classify(slow)
     assert c["labels"].tolist() == ["looping"] and c["returns"][0] == 5
     assert s["labels"].tolist() == ["not_looping"] and s["returns"][0] == 1
     # The union of revisit steps of an orbit is one unbroken run from its second lap on.
-    assert c["union_runs"][0] == 1 and census.classify(circle, loop_rule="union")["labels"][0] == "not_looping"
-    assert census.classify(circle, count=6)["labels"][0] == "not_looping"
+    assert c["union_runs"][0] == 1 and census.classify(circled, loop_rule="union")["labels"][0] == "not_looping"
+    assert census.classify(circled, count=6)["labels"][0] == "not_looping"
     assert census.classify(slow, radius=0.1)["returns"][0] == 0  # 20 steps = 0.15 m > 0.1 m: no revisits
 
 

@@ -3,6 +3,8 @@
 The map checks run on world v1, whose placement rules they state (start and goal 3 m apart and
 0.3 m clear, every obstacle placed); world v2 conditions v1's maps and has its own contract
 (tests/test_world_v2.py)."""
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,6 +16,15 @@ from jaxnav.env import geometry
 from jaxnav.env.navenv import EnvState, NavEnv
 
 ENV = NavEnv(world="v1")
+
+
+@functools.cache
+def first_state():
+    """`jaxnav.make("training")` and its state after one reset, by one compiled program: the input
+    checks below need a state, and an eager reset dispatches (and compiles) hundreds of ops."""
+    env, params = jaxnav.make("training")
+    obs, st = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
+    return env, params, obs, st
 
 
 @pytest.fixture(scope="module")
@@ -305,8 +316,7 @@ def test_unknown_scenario_field_and_bad_action_shape():
         jaxnav.make("training", densty=0.2)
     with pytest.raises(ValueError, match="num_beams"):
         NavEnv(num_beams=181)
-    env, params = jaxnav.make("training")
-    obs, st = env.reset(jax.random.PRNGKey(0), params)
+    env, params, obs, st = first_state()
     with pytest.raises(ValueError, match=r"action must have shape \(2,\)"):
         env.step(jax.random.PRNGKey(0), st, jnp.zeros(3), params)
     with pytest.raises(ValueError, match="action must be finite"):
@@ -314,8 +324,7 @@ def test_unknown_scenario_field_and_bad_action_shape():
 
 
 def test_spaces_describe_the_data():
-    env, params = jaxnav.make("training")
-    obs, st = env.reset(jax.random.PRNGKey(0), params)
+    env, params, obs, st = first_state()
     assert env.observation_space(params).shape == obs.shape == (23,)
     assert bool(env.observation_space(params).contains(obs))
     a = env.action_space(params).sample(jax.random.PRNGKey(1))
@@ -373,8 +382,7 @@ def test_vmapped_step_equals_resetting_every_environment(maps):
 def test_where_done_rejects_a_bad_chunk():
     from jaxnav.env import autoreset
 
-    env, params = jaxnav.make("training")
-    obs, st = env.reset(jax.random.PRNGKey(0), params)
+    env, params, obs, st = first_state()
     for chunk in [0, -2, 2.5]:
         with pytest.raises(ValueError, match="chunk must be an integer >= 1"):
             autoreset.where_done(env.reset_env, jnp.bool_(True), jax.random.PRNGKey(1), obs, st, params, chunk=chunk)

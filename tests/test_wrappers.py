@@ -92,7 +92,7 @@ def test_a_pool_resets_from_its_levels_only_and_one_program_serves_any_pool():
 def test_a_pool_needs_a_positive_size():
     with pytest.raises(ValueError, match="size must be an integer >= 1"):
         sample_pool(ENV, jax.random.PRNGKey(0), 0, PARAMS)
-    assert isinstance(sample_pool(ENV, jax.random.PRNGKey(0), 2, PARAMS), PoolParams)
+    assert isinstance(sample_pool(ENV, jax.random.PRNGKey(0), 3, PARAMS), PoolParams)  # the size above: no new program
 
 
 @pytest.mark.slow

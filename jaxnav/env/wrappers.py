@@ -14,6 +14,7 @@ replay buffer use (`jaxnav.rl.tao` re-exports them): one definition of the windo
 """
 from __future__ import annotations
 
+import functools
 from typing import Any, NoReturn
 
 import jax
@@ -264,6 +265,10 @@ def sample_pool(env, key: jax.Array, size: int, params=None, batch: int = 500) -
     if not isinstance(size, int) or size < 1:
         raise ValueError(f"size must be an integer >= 1, got {size!r}")
     params = env.default_params if params is None else params
-    levels = jax.jit(lambda keys, p: jax.lax.map(lambda k: env.sample_level(k, p), keys, batch_size=min(batch, size)))(
-        jax.random.split(key, size), params)
-    return PoolParams(params, levels)
+    return PoolParams(params, _sample_levels(env, jax.random.split(key, size), params, min(batch, size)))
+
+
+@functools.partial(jax.jit, static_argnames=("env", "batch"))
+def _sample_levels(env, keys: jax.Array, params, batch: int):
+    """(size,) keys -> `size` levels; one program per env, pool size and batch, shared by every call."""
+    return jax.lax.map(lambda k: env.sample_level(k, params), keys, batch_size=batch)
