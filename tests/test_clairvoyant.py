@@ -36,7 +36,7 @@ def stack(*lvs):
 def test_forecast_is_the_episodes_obstacle_motion_at_every_step_whatever_the_actions():
     key = rollouts.episode_keys(3, 1)[0]
     k_reset, chain = jax.random.split(key)
-    _, state = ENV.reset_env(k_reset, P)
+    _, state = jax.jit(ENV.reset_env)(k_reset, P)  # one program; eagerly, hundreds of ops compile one by one
     future = jax.jit(lambda s, c: clairvoyant.forecast(ENV, P, s, c, 60))(state, chain)
     assert int(np.sum(np.asarray(state.dynamic))) == P.num_dynamic > 0
     step = jax.jit(lambda k, s, a: ENV.step_env(k, s, a, P))
