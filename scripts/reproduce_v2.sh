@@ -93,6 +93,12 @@ peer_run ppo_window dynamic-v2 --until 20971520
 peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
 peer_run ppo_window training-v2 --until 20971520
 peer_run ppo_tao training-v2 --seeds 4 --until 5242880
+python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
+  --policies results/policies/v2_peers/ppo-dynamic-v2 --out results/eval/v2_ppo_dynamic
+for steps in 5242880 20971520; do  # where it trained: dynamic-v2 against training-v2, each rung
+  python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=$steps" \
+    "results/eval/v2_ppo_dynamic/eval.json:ppo steps=$steps"
+done
 # Goal rate against environment steps and wall-clock, every agent (REPORT: "At convergence")
 python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
   --peers results/runs/v2_peers/ppo-training-v2 \
