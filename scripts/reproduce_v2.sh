@@ -79,13 +79,16 @@ peer_run() {  # AGENT ENV [more flags of scripts/peer_agents.py]
   sed "s#${RUNS%/}/#RUNS/#g" "$out/stdout.log" > "results/runs/v2_peers/$1-$2/stdout.log"
   cp -r "$out"/policy_* "results/policies/v2_peers/$1-$2/"
 }
-peer_run ppo training-v2
+peer_run ppo training-v2 --until 20971520
 python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
   --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo
-python scripts/compare_runs.py results/eval/v2/eval.json:tao_td3 results/eval/v2_ppo/eval.json \
-  results/eval/v2/eval.json:td3 results/eval/v2/eval.json:sac results/eval/v2_td3_stacked/eval.json
+for steps in 5242880 20971520; do  # PPO against each of the paper's agents (comparison 1)
+  for a in v2/eval.json:tao_td3 v2/eval.json:td3 v2/eval.json:sac v2_td3_stacked/eval.json; do
+    python scripts/compare_runs.py "results/eval/$a" "results/eval/v2_ppo/eval.json:ppo steps=$steps"
+  done
+done
 python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=5242880" \
-  "results/eval/v2_ppo/eval.json:ppo steps=20971520"
+  "results/eval/v2_ppo/eval.json:ppo steps=20971520"  # is PPO still improving (comparison 2)
 # Memory at the budgets the machine allows (results/peers_plan.md, "Budgets of the memory
 # variants"), dynamic-v2 first; each run keeps the plan's config and stops at its budget
 peer_run ppo dynamic-v2 --until 20971520
@@ -93,12 +96,43 @@ peer_run ppo_window dynamic-v2 --until 20971520
 peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
 peer_run ppo_window training-v2 --until 20971520
 peer_run ppo_tao training-v2 --seeds 4 --until 5242880
+peer_run ppo training-v2  # on to the top rung, 52.4M: comparison 2 at 52.4M against 21M
+peer_eval() {  # RUN OUT ALGO: a peer run's policies on the 3,000 episodes of the five v2 scenarios
+  python eval.py --episodes 3000 --env all-v2 --algos "$3" --no-reference \
+    --policies "results/policies/v2_peers/$1" --out "results/eval/$2"
+}
+peer_eval ppo-dynamic-v2 v2_ppo_dynamic ppo
+peer_eval ppo_window-dynamic-v2 v2_ppo_window_dynamic ppo_window
+peer_eval ppo_tao-dynamic-v2 v2_ppo_tao_dynamic ppo_tao
+peer_eval ppo_window-training-v2 v2_ppo_window ppo_window
+peer_eval ppo_tao-training-v2 v2_ppo_tao ppo_tao
 python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
-  --policies results/policies/v2_peers/ppo-dynamic-v2 --out results/eval/v2_ppo_dynamic
-for steps in 5242880 20971520; do  # where it trained: dynamic-v2 against training-v2, each rung
-  python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=$steps" \
-    "results/eval/v2_ppo_dynamic/eval.json:ppo steps=$steps"
+  --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo  # now with 52.4M
+python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=20971520" \
+  "results/eval/v2_ppo/eval.json:ppo steps=52428800"
+E=results/eval
+D="env=dynamic-v2 "
+for steps in 5242880 20971520; do
+  # where it trained: each variant on dynamic-v2 against the same on training-v2
+  python scripts/compare_runs.py "$E/v2_ppo/eval.json:ppo steps=$steps" "$E/v2_ppo_dynamic/eval.json:ppo ${D}steps=$steps"
+  python scripts/compare_runs.py "$E/v2_ppo_window/eval.json:ppo_window steps=$steps" \
+    "$E/v2_ppo_window_dynamic/eval.json:ppo_window ${D}steps=$steps"
+  # memory (comparison 3): the window against none, trained on each scenario
+  python scripts/compare_runs.py "$E/v2_ppo_dynamic/eval.json:ppo ${D}steps=$steps" \
+    "$E/v2_ppo_window_dynamic/eval.json:ppo_window ${D}steps=$steps"
+  python scripts/compare_runs.py "$E/v2_ppo/eval.json:ppo steps=$steps" "$E/v2_ppo_window/eval.json:ppo_window steps=$steps"
 done
+steps=5242880  # the TAO encoder's budget: against no memory and against the window, each scenario
+for a in "v2_ppo_dynamic/eval.json:ppo ${D}" "v2_ppo_window_dynamic/eval.json:ppo_window ${D}"; do
+  python scripts/compare_runs.py "$E/${a}steps=$steps" "$E/v2_ppo_tao_dynamic/eval.json:ppo_tao ${D}steps=$steps"
+done
+for a in "v2_ppo/eval.json:ppo " "v2_ppo_window/eval.json:ppo_window "; do
+  python scripts/compare_runs.py "$E/${a}steps=$steps" "$E/v2_ppo_tao/eval.json:ppo_tao steps=$steps"
+done
+python scripts/compare_runs.py "$E/v2_ppo_tao/eval.json:ppo_tao steps=$steps" \
+  "$E/v2_ppo_tao_dynamic/eval.json:ppo_tao ${D}steps=$steps"
+# The paired window cut of ppo_tao (plan, comparison 3) needs scripts/memory_ablation.py to fly
+# peer policies, which it does not yet (it reads TAO-TD3's policy files).
 # Goal rate against environment steps and wall-clock, every agent (REPORT: "At convergence")
 python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
   --peers results/runs/v2_peers/ppo-training-v2 \

@@ -47,6 +47,8 @@ def test_a_resumed_run_equals_the_uninterrupted_one(runner, uninterrupted, tmp_p
     with open(os.path.join(out, "curve.csv")) as f, open(tmp_path / "curve.csv") as g:
         assert f.read() == g.read()
     assert sorted(p for p in os.listdir(tmp_path) if p.startswith("policy_")) == ["policy_131072", "policy_65536"]
+    with pytest.raises(ValueError, match=r"at 131,072 steps per seed, past until \(65,536\)"):
+        pt.train(tiny(), out, log=lambda *_: None, until=2 * UPDATE, runner=runner)
 
 
 @pytest.mark.slow

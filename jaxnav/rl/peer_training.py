@@ -324,7 +324,7 @@ def checked_until(config: PeerConfig, until: int | None) -> int:
 def train(config: PeerConfig, out: str, log=print, until: int | None = None,
           runner: Runner | None = None) -> Any:
     """Train (or resume) the run in folder `out` -> the state at `until` environment steps per
-    seed (default: `config.total_steps`). Writes config.json, curve.csv, chunks.csv, checkpoint/
+    seed (default: `config.total_steps`); a run already past `until` is a ValueError. Writes config.json, curve.csv, chunks.csv, checkpoint/
     and policy_<steps>/ at each budget. A run stopped at `until` resumes to the same result as
     one that went on, so a long run can be taken in parts without changing its config."""
     until = checked_until(config, until)
@@ -345,6 +345,8 @@ def train(config: PeerConfig, out: str, log=print, until: int | None = None,
     else:
         ts = runner.init()
     steps = int(np.asarray(ts.global_step)[0])
+    if steps > until:
+        raise ValueError(f"{out} is at {steps:,} steps per seed, past until ({until:,}); give a later until, or none")
     for name in ("curve.csv", "chunks.csv"):
         _drop_after(os.path.join(out, name), steps)
     before = None if steps == 0 else {k: np.asarray(v) for k, v in jax.device_get(_totals(ts.env_state)).items()}
