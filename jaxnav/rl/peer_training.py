@@ -324,9 +324,10 @@ def checked_until(config: PeerConfig, until: int | None) -> int:
 def train(config: PeerConfig, out: str, log=print, until: int | None = None,
           runner: Runner | None = None) -> Any:
     """Train (or resume) the run in folder `out` -> the state at `until` environment steps per
-    seed (default: `config.total_steps`); a run already past `until` is a ValueError. Writes config.json, curve.csv, chunks.csv, checkpoint/
-    and policy_<steps>/ at each budget. A run stopped at `until` resumes to the same result as
-    one that went on, so a long run can be taken in parts without changing its config."""
+    seed (default: `config.total_steps`); a run already past `until` is a ValueError. Writes
+    config.json, curve.csv, chunks.csv, checkpoint/ and policy_<steps>/ at each budget. A run
+    stopped at `until` resumes to the same result as one that went on, so a long run can be
+    taken in parts without changing its config."""
     until = checked_until(config, until)
     os.makedirs(out, exist_ok=True)
     runner = runner or Runner(config)
