@@ -1,4 +1,6 @@
-"""Does a trained TAO-TD3 policy use its memory? Evaluate it with its past cut off at test time.
+"""Does a trained policy use its memory? Evaluate it with its past cut off at test time: TAO-TD3,
+the stacked-window TD3, or a peer policy that reads a window (`ppo_window`, `ppo_tao`, a
+`policy_STEPS` folder of `scripts/peer_agents.py`).
 
     python scripts/memory_ablation.py --policies results/policies/v0/tao_td3 --env training static3 dynamic \
         --keep 20 1 --episodes 3000 --out results/eval/memory_ablation.json
@@ -27,7 +29,7 @@ import numpy as np
 
 import jaxnav
 from jaxnav.cli.evaluate import DEFAULT_POLICIES
-from jaxnav.rl import distributed, policies, rollouts, statistics
+from jaxnav.rl import distributed, peers, policies, rollouts, statistics
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 
@@ -73,15 +75,18 @@ def main() -> None:
             print_scenario(name, result)
         return
     hp, params, meta = policies.load_policies(args.policies)
-    if hp.replay_history < 2:
-        sys.exit(f"error: {args.policies} holds {hp.algorithm} policies with a window of {hp.replay_history}; "
-                 "the ablation needs one that reads a window (tao_td3 or td3_stacked, --history >= 2)")
-    bad = [k for k in args.keep if not 1 <= k <= hp.history]
+    # A peer policy (peers.PeerSpec) reads `history` observations; ours read `replay_history`
+    # (the window TAO-TD3's networks see; 1 for TD3 and SAC).
+    window = hp.history if isinstance(hp, peers.PeerSpec) else hp.replay_history
+    if window < 2:
+        sys.exit(f"error: {args.policies} holds {hp.algorithm} policies with a window of {window}; the ablation "
+                 "needs one that reads a window (tao_td3 or td3_stacked with --history >= 2, ppo_window, ppo_tao)")
+    bad = [k for k in args.keep if not 1 <= k <= window]
     if bad or args.episodes < 1:
-        sys.exit(f"error: --keep must lie in [1, {hp.history}] (got {bad}) and --episodes >= 1")
+        sys.exit(f"error: --keep must lie in [1, {window}] (got {bad}) and --episodes >= 1")
     keys = rollouts.episode_keys(args.seed, args.episodes)
     out = {"policies": args.policies, "episodes": args.episodes, "seed": args.seed, "results": {}}
-    print_header(args.policies, args.episodes, f": {hp.algorithm} trained with H = {hp.history}")
+    print_header(args.policies, args.episodes, f": {hp.algorithm} trained with H = {window}")
     for name in args.env:
         env, env_params = jaxnav.make(policies.scenarios_for([name], meta)[0])  # bare: the policy's world
         goal = {}

@@ -131,8 +131,12 @@ for a in "v2_ppo/eval.json:ppo " "v2_ppo_window/eval.json:ppo_window "; do
 done
 python scripts/compare_runs.py "$E/v2_ppo_tao/eval.json:ppo_tao steps=$steps" \
   "$E/v2_ppo_tao_dynamic/eval.json:ppo_tao ${D}steps=$steps"
-# The paired window cut of ppo_tao (plan, comparison 3) needs scripts/memory_ablation.py to fly
-# peer policies, which it does not yet (it reads TAO-TD3's policy files).
+# The paired window cut of ppo_tao (plan, comparison 3), on the scenarios of TAO-TD3's cut
+for where in dynamic-v2 training-v2; do
+  python scripts/memory_ablation.py --policies "results/policies/v2_peers/ppo_tao-$where/policy_5242880" \
+    --env training-v2 static3-v2 dynamic-v2 --keep 20 1 --episodes 3000 \
+    --out "results/eval/memory_ablation_v2_ppo_tao-$where.json"
+done
 # Goal rate against environment steps and wall-clock, every agent (REPORT: "At convergence")
 python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
   --peers results/runs/v2_peers/ppo-training-v2 \

@@ -399,3 +399,39 @@ def test_convergence_figure_and_cost_table_from_the_committed_runs(tmp_path, mon
     assert "| 174 min |" in rows["tao_td3"]  # REPORT's provenance: 152.5 + 21.2 min
     assert "0.841 ± 0.039" in rows["tao_td3"] and "at 5.2M" in rows["ppo"] and "at 21.0M" in rows["ppo"]
     assert in_process.run("scripts/plot_convergence.py", "--out", tmp_path / "x.png", check=False).returncode == 2
+
+
+def window_peer(path, history=3):
+    """A ppo_window policy folder with random weights for world v2's observation."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxnav
+    from jaxnav.rl import peers
+
+    env, params = jaxnav.make("training-v2")
+    d = env.observation_space(params).shape[0]
+    k1, k2 = jax.random.split(jax.random.PRNGKey(0))
+    actor = {"params": {"features": {"Dense_0": {"kernel": 0.1 * jax.random.normal(k1, (history * d, 8)),
+                                                 "bias": jnp.zeros(8)}},
+                        "action_mean": {"kernel": jax.random.normal(k2, (8, 2)), "bias": jnp.zeros(2)},
+                        "action_log_std": jnp.zeros(2)}}
+    spec = peers.PeerSpec("ppo_window", "gaussian_mlp", (8,), "swish", history, True)
+    stacked = {"actor": actor, "obs_mean": jnp.full((history, d), 0.5), "obs_var": jnp.ones((history, d))}
+    peers.save_policies(str(path), spec, jax.tree.map(lambda x: jnp.stack([x, x]), stacked), {"env": "training-v2"})
+    return path
+
+
+def test_memory_ablation_takes_a_peer_window_policy_and_bounds_keep_by_its_window(tmp_path):
+    out = in_process.run("scripts/memory_ablation.py", "--policies", window_peer(tmp_path / "p"), "--keep", "4", "1",
+                         check=False)
+    assert out.returncode == 1 and "--keep must lie in [1, 3] (got [4])" in out.stderr
+
+
+@pytest.mark.slow
+def test_memory_ablation_cuts_a_peer_window_policy(tmp_path):
+    out = in_process.run("scripts/memory_ablation.py", "--policies", window_peer(tmp_path / "p"), "--env",
+                         "training-v2", "--keep", "3", "1", "--episodes", "4", "--out", tmp_path / "a.json").stdout
+    assert "ppo_window trained with H = 3" in out and "| training-v2 | 1 − 3, paired |" in out
+    result = json.loads((tmp_path / "a.json").read_text())["results"]["training-v2"]
+    assert sorted(result) == ["1", "3", "paired"] and len(result["3"]["goal_rate"]) == 2  # two seeds
