@@ -3,10 +3,12 @@ per second for all seeds at once, and the wall-clock that each budget of the PPO
 
     python bench/peer_throughput.py                          # ppo, ppo_window, ppo_tao; 10 seeds
     python bench/peer_throughput.py --agents ppo_tao --updates 2 --repeats 3
+    python bench/peer_throughput.py --agents rejax_sac rejax_td3 --updates 1024 --repeats 3
 
 Each agent's program is `peer_training.Runner`'s chunk, as the runs use it, with `--updates`
 rejax updates (PPO: 256 envs x 128 steps each) per seed instead of a run's 80; the first call
-(compilation) is not timed, then the median of `--repeats` calls, each from the same initial state.
+(compilation) is not timed, then the median of `--repeats` calls, each from the same initial state
+(for SAC and TD3, the state once their replay is filled, when their updates begin).
 A chunk returns the train state and the episode totals, so XLA keeps all of its work. Needs rejax
 (`pip install -e '.[peers]'`).
 """
@@ -20,6 +22,7 @@ from jaxnav.rl import distributed
 distributed.use_every_core()  # as scripts/peer_agents.py: one host device per core
 
 import jax  # noqa: E402
+import numpy as np  # noqa: E402
 
 from jaxnav.env.mapstats import provenance  # noqa: E402
 from jaxnav.rl import peer_training  # noqa: E402
@@ -35,17 +38,23 @@ def steps_per_second(agent: str, env: str, seeds: int, updates: int, repeats: in
                                       chunk_logs=1, budgets=(steps,))
     runner = peer_training.Runner(config)
     ts = runner.init()
+    # Off-policy agents (rejax_sac, rejax_td3) take no gradient step until their replay holds
+    # `fill_buffer` transitions: time the chunks after that, as most of a run is.
+    fill = getattr(runner.algo, "fill_buffer", 0)
+    while fill and int(np.asarray(ts.global_step).min()) <= fill:
+        ts = runner.chunk(ts)[0]
     seconds = median_time(runner.chunk, ts, repeats=repeats)
     return seconds, steps * seeds / seconds
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agents", nargs="+", default=["ppo", "ppo_window", "ppo_tao"],
-                   choices=[a for a in peer_training.AGENTS if a.startswith("ppo")])
+    p.add_argument("--agents", nargs="+", default=["ppo", "ppo_window", "ppo_tao"], choices=list(peer_training.AGENTS))
     p.add_argument("--env", default="training-v2")
     p.add_argument("--seeds", type=int, default=10)
-    p.add_argument("--updates", type=int, default=4, help="rejax updates per timed chunk (default: %(default)s)")
+    p.add_argument("--updates", type=int, default=4,
+                   help="rejax iterations per timed chunk: PPO's are 256 envs x 128 steps, SAC's and TD3's one step of "
+                        "16 envs, so give those about 1000 (default: %(default)s)")
     p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args(argv)
     for name in ("seeds", "updates", "repeats"):

@@ -164,3 +164,15 @@ def test_eval_flies_a_shipped_peer_policy_without_rejax(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "ppo steps=5242880" in out.stdout and (tmp_path / "eval.json").exists()
+
+
+@pytest.mark.parametrize("agent", ["rejax_sac", "rejax_td3"])
+def test_rejax_sac_and_td3_get_their_stated_widths(agent):
+    # rejax 0.1.3's SAC ignores agent_kwargs' widths (a policy file would name widths its params
+    # do not have) and its TD3 refuses them: make_algo sets them on the modules.
+    algo = pt.make_algo(pt.PeerConfig(agent=agent, seeds=2, total_steps=768 * 16, log_every=384 * 16, chunk_logs=1,
+                                      budgets=(768 * 16,)))
+    widths = tuple(pt.SETTINGS[agent]["agent_kwargs"]["hidden_layer_sizes"])
+    assert widths == (256, 256)
+    assert algo.actor.hidden_layer_sizes == algo.critic.hidden_layer_sizes == widths
+    assert algo.actor.activation is algo.critic.activation is jax.nn.relu

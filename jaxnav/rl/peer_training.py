@@ -196,11 +196,22 @@ def make_algo(config: PeerConfig) -> rejax.Algorithm:
     kwargs = settings.pop("agent_kwargs")
     kwargs["hidden_layer_sizes"] = tuple(kwargs["hidden_layer_sizes"])
     lstm_size = kwargs.pop("lstm_size", None)
-    cls = getattr(rejax, AGENTS[config.agent][0])
+    name = AGENTS[config.agent][0]
+    cls = getattr(rejax, name)
+    # rejax 0.1.3 reads the widths only for PPO: SAC takes them from a top-level setting and
+    # ignores agent_kwargs' (silently: the policy file would then name widths it does not have),
+    # and TD3 takes actor_kwargs and critic_kwargs and fixes 64 x 64 (passing widths is a
+    # TypeError). So SAC and TD3 get the activation, and their modules are cloned with the widths.
+    activation = {"activation": kwargs["activation"]}
+    net_kwargs = ({"actor_kwargs": activation, "critic_kwargs": dict(activation)} if name == "TD3"
+                  else {"agent_kwargs": kwargs})
     algo = cls.create(env=env, env_params=params, total_timesteps=config.chunk_steps,
-                      eval_freq=config.log_every, skip_initial_evaluation=True, agent_kwargs=kwargs, **settings)
+                      eval_freq=config.log_every, skip_initial_evaluation=True, **net_kwargs, **settings)
+    sizes = kwargs["hidden_layer_sizes"]
+    if name in ("SAC", "TD3"):
+        algo = algo.replace(actor=algo.actor.clone(hidden_layer_sizes=sizes),
+                            critic=algo.critic.clone(hidden_layer_sizes=sizes))
     if AGENTS[config.agent][1] == "tao_gaussian":  # rejax keeps its modules as fields, replaceable
-        sizes = kwargs["hidden_layer_sizes"]
         algo = algo.replace(actor=TaoGaussianPolicy(2, sizes, lstm_size), critic=TaoValue(sizes, lstm_size))
     return algo.replace(eval_callback=lambda algo, ts, rng: _totals(ts.env_state))
 
