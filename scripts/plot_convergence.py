@@ -103,8 +103,11 @@ def load_peer(run: str) -> dict:
     c_wall = np.array([0.0] + [float(r["wall_seconds"]) for r in chunks]) / 60
     steps = np.array(sorted(by_step), float)
     seeds = sorted(by_step[int(steps[0])])
-    label = config["agent"] + ("" if config["env"].startswith("training") else f" ({config['env']})")
-    return {"label": label, "algorithm": config["agent"], "seeds": len(seeds), "steps": steps,
+    elsewhere = not config["env"].startswith("training")
+    label = config["agent"] + (f" ({config['env']})" if elsewhere else "")
+    # its policies' name in eval.json, budget aside (policies.policy_name): `ppo env=dynamic-v2`
+    name = config["agent"] + (f" env={config['env']}" if elsewhere else "")
+    return {"label": label, "name": name, "algorithm": config["agent"], "seeds": len(seeds), "steps": steps,
             # within a chunk, time is spread evenly over its rows (a chunk is one program)
             "minutes": np.where(steps <= c_steps[-1], np.interp(steps, c_steps, c_wall), np.nan),
             "goal": np.array([[by_step[int(s)][i] for i in seeds] for s in steps]), "kind": "peer",
@@ -125,10 +128,9 @@ def monte_carlo(eval_dirs: list[str], scenario: str) -> dict[str, list[tuple[int
 
 
 def markers(run: dict, mc: dict, scenario: str) -> list[tuple[int | None, np.ndarray]]:
-    """The Monte Carlo results of `run`'s policies on `scenario`, if it was trained on that scenario
-    (a peer trained on dynamic-v2 has no marker on a training-v2 figure)."""
-    trained_on = run.get("env", scenario).split("-")[0]
-    return mc.get(run["label"], []) if trained_on == scenario.split("-")[0] else []
+    """The Monte Carlo results of `run`'s policies on the figure's scenario, wherever it trained
+    (`mc` holds that scenario's only)."""
+    return mc.get(run.get("name", run["label"]), [])
 
 
 def cost_table(runs: list[dict], mc: dict, scenario: str) -> str:
@@ -163,8 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     fig, axes = plt.subplots(1, 2, figsize=(14, 5), sharey=True)
     for r in runs:
         color = ALGO_COLORS.get(r["algorithm"]) or PEER_COLORS.get(r["algorithm"])
-        # ours solid, a variant of ours (settings not the defaults) dotted in its algorithm's colour, peers dashed
-        style = "--" if r["kind"] == "peer" else "-" if r["label"] == r["algorithm"] else ":"
+        # ours solid, a variant of ours (settings not the defaults) dotted in its algorithm's colour,
+        # peers dashed, a peer trained on another scenario dash-dotted
+        plain = r["label"] == r["algorithm"]
+        style = ("--" if plain else "-.") if r["kind"] == "peer" else ("-" if plain else ":")
         mean = trailing_mean(r["goal"], args.smooth).mean(1)
         for ax, x in zip(axes, (r["steps"], r["minutes"])):
             ax.plot(x, mean, style, color=color, label=f"{r['label']} ({r['seeds']} seeds)")

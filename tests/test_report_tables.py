@@ -399,6 +399,15 @@ def test_convergence_figure_and_cost_table_from_the_committed_runs(tmp_path, mon
     assert "| 174 min |" in rows["tao_td3"]  # REPORT's provenance: 152.5 + 21.2 min
     assert "0.841 ± 0.039" in rows["tao_td3"] and "at 5.2M" in rows["ppo"] and "at 21.0M" in rows["ppo"]
     assert in_process.run("scripts/plot_convergence.py", "--out", tmp_path / "x.png", check=False).returncode == 2
+    # Each peer gets its Monte Carlo markers on a dynamic-v2 figure, wherever it trained (one trained
+    # on dynamic-v2 has its policies named `ppo env=dynamic-v2 steps=N` in eval.json).
+    in_process.run("scripts/plot_convergence.py", "--peers", "results/runs/v2_peers/ppo-training-v2",
+                   "results/runs/v2_peers/ppo-dynamic-v2", "--evals", "results/eval/v2_ppo",
+                   "results/eval/v2_ppo_dynamic", "--scenario", "dynamic-v2", "--out", tmp_path / "d.png",
+                   "--table", table)
+    rows = {line.split(" | ")[0][2:]: line for line in table.read_text().splitlines() if line.startswith("| ")}
+    assert "0.542 ± " in rows["ppo (dynamic-v2)"] and "0.590 ± " in rows["ppo (dynamic-v2)"]
+    assert "0.543 ± " in rows["ppo"] and "0.557 ± " in rows["ppo"]
 
 
 def window_peer(path, history=3):
