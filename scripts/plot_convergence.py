@@ -33,6 +33,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from jaxnav.env.render import ALGO_COLORS
+from jaxnav.rl import peers
 from jaxnav.rl.policies import policy_name
 from jaxnav.rl.statistics import trailing_mean
 
@@ -105,8 +106,8 @@ def load_peer(run: str) -> dict:
     seeds = sorted(by_step[int(steps[0])])
     elsewhere = not config["env"].startswith("training")
     label = config["agent"] + (f" ({config['env']})" if elsewhere else "")
-    # its policies' name in eval.json, budget aside (policies.policy_name): `ppo env=dynamic-v2`
-    name = config["agent"] + (f" env={config['env']}" if elsewhere else "")
+    # its policies' name in eval.json, budget aside: `ppo`, `ppo env=dynamic-v2`
+    name = policy_name({"format": peers.FORMAT, "algorithm": config["agent"], "env": config["env"]})
     return {"label": label, "name": name, "algorithm": config["agent"], "seeds": len(seeds), "steps": steps,
             # within a chunk, time is spread evenly over its rows (a chunk is one program)
             "minutes": np.where(steps <= c_steps[-1], np.interp(steps, c_steps, c_wall), np.nan),
