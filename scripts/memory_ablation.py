@@ -29,7 +29,7 @@ import numpy as np
 
 import jaxnav
 from jaxnav.cli.evaluate import DEFAULT_POLICIES
-from jaxnav.rl import distributed, peers, policies, rollouts, statistics
+from jaxnav.rl import distributed, policies, rollouts, statistics
 
 METRICS = ("goal_rate", "collision_rate", "timeout_rate", "velocity")
 
@@ -75,9 +75,7 @@ def main() -> None:
             print_scenario(name, result)
         return
     hp, params, meta = policies.load_policies(args.policies)
-    # A peer policy (peers.PeerSpec) reads `history` observations; ours read `replay_history`
-    # (the window TAO-TD3's networks see; 1 for TD3 and SAC).
-    window = hp.history if isinstance(hp, peers.PeerSpec) else hp.replay_history
+    window = rollouts.window_length(hp)
     if window < 2:
         sys.exit(f"error: {args.policies} holds {hp.algorithm} policies with a window of {window}; the ablation "
                  "needs one that reads a window (tao_td3 or td3_stacked with --history >= 2, ppo_window, ppo_tao)")

@@ -92,7 +92,11 @@ def test_a_pool_resets_from_its_levels_only_and_one_program_serves_any_pool():
 def test_a_pool_needs_a_positive_size():
     with pytest.raises(ValueError, match="size must be an integer >= 1"):
         sample_pool(ENV, jax.random.PRNGKey(0), 0, PARAMS)
-    assert isinstance(sample_pool(ENV, jax.random.PRNGKey(0), 3, PARAMS), PoolParams)  # the size above: no new program
+    assert isinstance(sample_pool(ENV, jax.random.PRNGKey(0), 3, PARAMS), PoolParams)
+    from jaxnav.env.wrappers import _sample_levels
+    compiled = _sample_levels._cache_size()
+    sample_pool(ENV, jax.random.PRNGKey(1), 3, PARAMS)  # another pool of the same size: the same program
+    assert _sample_levels._cache_size() == compiled
 
 
 @pytest.mark.slow

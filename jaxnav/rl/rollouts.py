@@ -179,6 +179,12 @@ def stream_actor(env: NavEnv, params: EnvParams, actor: Actor, keys: jax.Array, 
     return _outcomes(*(out[k][:E] for k in ("goal", "collision", "length", "path_length", "ret")))
 
 
+def window_length(hp: agents.HParams | peers.PeerSpec) -> int:
+    """The observations a policy reads: a peer's `history`; ours `replay_history` (H for TAO-TD3
+    and the stacked TD3, 1 for TD3 and SAC)."""
+    return hp.history if isinstance(hp, peers.PeerSpec) else hp.replay_history
+
+
 def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams | peers.PeerSpec, stacked: dict, keys: jax.Array,
              slots: int = 500, devices=None, keep: int | None = None, levels: Level | None = None) -> dict:
     """Every seed of `stacked` on the episodes of `keys` -> per-episode metrics, arrays (S, E).
@@ -194,7 +200,7 @@ def evaluate(env: NavEnv, params: EnvParams, hp: agents.HParams | peers.PeerSpec
     which bounds memory and keeps every slot busy. The scenario is a traced argument: all five
     share one compiled program per (env sizes, hp, slots, E, keep). `keep` (memory ablation) lets
     the policy see only its last `keep` observations (`tao.forget_past`); None: all of them."""
-    window = hp.history if isinstance(hp, peers.PeerSpec) else hp.replay_history
+    window = window_length(hp)
     if keep is not None and not 1 <= keep <= window:
         raise ValueError(f"keep must lie in [1, {window}] for {hp.algorithm}, got {keep!r}")
     if levels is None:
