@@ -287,6 +287,7 @@ def play(policy, states, params):
     assert n <= EPISODES and int(params.max_steps_in_episode) <= STEPS
     st = jax.tree.map(lambda *x: jnp.stack(x), *(list(states) + [states[-1]] * (EPISODES - n)))
     rec = jax.device_get(_play(jnp.full(EPISODES, SCRIPTS.index(policy)), st, params))
+    assert _play._cache_size() == 1  # every scripted test shares the one program
     return jax.tree.map(lambda x: x[:n], rec)
 
 
