@@ -62,11 +62,11 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
     print(f"{provenance()}, {os.cpu_count()} cores, {jax.device_count()} host devices, jax {jax.__version__}; "
           f"{args.seeds} seeds on {args.env}, {args.updates} updates a chunk, median of {args.repeats}")
-    ladder = peer_training.PeerConfig().budgets
     base = None
     for agent in args.agents:
         seconds, rate = steps_per_second(agent, args.env, args.seeds, args.updates, args.repeats)
         base = base or rate
+        ladder = peer_training.PeerConfig.for_agent(agent).budgets
         budgets = ", ".join(f"{b / 1e6:.1f}M: {b * args.seeds / rate / 3600:.1f} h" for b in ladder)
         print(f"{agent:<11} {seconds:8.2f} s a chunk  {rate:9,.0f} steps/s ({base / rate:5.1f}x the first's time)  "
               f"projected for {args.seeds} seeds: {budgets}", flush=True)

@@ -96,6 +96,10 @@ peer_run ppo_window dynamic-v2 --until 20971520
 peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
 peer_run ppo_window training-v2 --until 20971520
 peer_run ppo_tao training-v2 --seeds 4 --until 5242880
+# rejax's SAC and TD3 at the data jaxnav's own get (results/peers_plan.md, "Budget of rejax's
+# SAC and TD3"): 2^20 steps per seed, their default in scripts/peer_agents.py
+peer_run rejax_sac training-v2
+peer_run rejax_td3 training-v2
 peer_run ppo training-v2  # on to the top rung, 52.4M: comparison 2 at 52.4M against 21M
 peer_eval() {  # RUN OUT ALGO: a peer run's policies on the 3,000 episodes of the five v2 scenarios
   python eval.py --episodes 3000 --env all-v2 --algos "$3" --no-reference \
@@ -106,6 +110,15 @@ peer_eval ppo_window-dynamic-v2 v2_ppo_window_dynamic ppo_window
 peer_eval ppo_tao-dynamic-v2 v2_ppo_tao_dynamic ppo_tao
 peer_eval ppo_window-training-v2 v2_ppo_window ppo_window
 peer_eval ppo_tao-training-v2 v2_ppo_tao ppo_tao
+peer_eval rejax_sac-training-v2 v2_rejax_sac rejax_sac
+peer_eval rejax_td3-training-v2 v2_rejax_td3 rejax_td3
+for a in sac td3; do  # rejax's against jaxnav's at about equal data, and against PPO
+  python scripts/compare_runs.py "results/eval/v2/eval.json:$a" "results/eval/v2_rejax_$a/eval.json:rejax_$a steps=1048576"
+  for steps in 5242880 20971520; do
+    python scripts/compare_runs.py "results/eval/v2_rejax_$a/eval.json:rejax_$a steps=1048576" \
+      "results/eval/v2_ppo/eval.json:ppo steps=$steps"
+  done
+done
 python eval.py --episodes 3000 --env all-v2 --algos ppo --no-reference \
   --policies results/policies/v2_peers/ppo-training-v2 --out results/eval/v2_ppo  # now with 52.4M
 python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=20971520" \

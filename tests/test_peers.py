@@ -82,6 +82,40 @@ def test_an_exported_policy_acts_as_rejaxs_deterministic_actor(runner, uninterru
     np.testing.assert_allclose(np.asarray(ours), np.clip(np.asarray(mean), -1, 1), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("agent", list(pt.AGENTS))
+def test_every_agent_has_a_committed_run_that_chunks(agent):
+    config = pt.PeerConfig.for_agent(agent)  # __post_init__ checks the chunking against the agent's update
+    if agent in pt.OFF_POLICY:
+        assert (config.total_steps, config.chunk_steps, config.budgets) == (2**20, 2**17, (2**20,))
+    else:
+        assert config == pt.PeerConfig(agent=agent) and config.budgets == (5_242_880, 20_971_520, 52_428_800)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent", pt.OFF_POLICY)
+def test_an_exported_sac_or_td3_policy_acts_as_rejaxs_actor(agent, tmp_path):
+    # Past rejax's 10,000-step replay fill, so the actor and the normalisation have moved from init.
+    steps = 768 * 16
+    config = pt.PeerConfig.for_agent(agent, seeds=2, total_steps=steps, log_every=steps, chunk_logs=1, budgets=(steps,))
+    runner = pt.Runner(config)
+    ts = pt.train(config, str(tmp_path), log=lambda *_: None, runner=runner)
+    spec, stacked, meta = peers.load_policies(str(tmp_path / f"policy_{steps}"))
+    assert meta["env_steps"] == steps and spec.network == pt.AGENTS[agent][1] and spec.hidden == (256, 256)
+    obs = jax.random.uniform(jax.random.PRNGKey(3), (7, 23), minval=0.0, maxval=2.0)
+    algo = runner.algo
+    for seed in range(2):
+        one, state = (jax.tree.map(lambda x: x[seed], t) for t in (stacked, ts))
+        ours = jax.vmap(lambda o: peers.policy_fn(spec, one).act(o[None], jax.random.PRNGKey(0)))(obs)
+        normed = algo.normalize_obs(state.obs_rms_state, obs)
+        if agent == "rejax_sac":  # the deterministic action: the squashed mean (action box [-1, 1])
+            theirs = jnp.tanh(algo.actor.apply(state.actor_ts.params, normed, method="_action_dist").mean())
+        else:
+            theirs = algo.actor.apply(state.actor_ts.params, normed)
+        np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-5, atol=1e-6)
+    init = runner.algo.init_state(jax.random.PRNGKey(0))
+    assert not np.allclose(jax.tree.leaves(init.actor_ts.params)[0], jax.tree.leaves(ts.actor_ts.params)[0][0])
+
+
 def test_peer_config_refuses_what_it_cannot_chunk():
     with pytest.raises(ValueError, match="agent must be one of"):
         pt.PeerConfig(agent="dqn")

@@ -60,7 +60,7 @@ PPO_SETTINGS = {
     "agent_kwargs": {"hidden_layer_sizes": (64, 64), "activation": "swish"},  # rejax's defaults, stated
 }
 SAC_SETTINGS = {
-    "num_envs": 16,  # rejax: 1. 16 environments per step, one gradient step per environment step each
+    "num_envs": 16,  # rejax: 1. One gradient step per step of all 16 (TD3: its actor every second)
     "buffer_size": 1_000_000,  # rejax: 131,072; the paper's agents keep 10^6 transitions too
     "fill_buffer": 10_000,  # rejax: 2,048
     "batch_size": 256,  # rejax's default, stated
@@ -178,6 +178,21 @@ class PeerConfig:
 
     def settings(self) -> dict:
         return json.loads(json.dumps(SETTINGS[self.agent]))  # a deep copy, tuples as lists
+
+    @classmethod
+    def for_agent(cls, agent: str, **changes) -> PeerConfig:
+        """The committed run of `agent`: PPO's ladder for the PPO agents, `OFF_POLICY_LADDER` for
+        rejax's SAC and TD3; `changes` as in `dataclasses.replace`."""
+        ladder = OFF_POLICY_LADDER if agent in OFF_POLICY else {}
+        return cls(agent=agent, **{**ladder, **changes})
+
+
+# rejax's SAC and TD3 spend most of their time in gradient steps, about 7x PPO's time per
+# environment step (bench/peer_throughput.py; results/peers_plan.md). Their budget is the data
+# jaxnav's own SAC and TD3 get by the paper's protocol (1.12M and 1.19M steps per seed over 10,000
+# episodes, results/runs/v2): 2^20 steps per seed, in chunks of 131,072 steps.
+OFF_POLICY = ("rejax_sac", "rejax_td3")
+OFF_POLICY_LADDER = {"total_steps": 1_048_576, "log_every": 32_768, "chunk_logs": 4, "budgets": (1_048_576,)}
 
 
 def make_env(config: PeerConfig) -> tuple[EpisodeStatistics, EnvParams]:
