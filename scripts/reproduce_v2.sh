@@ -155,15 +155,17 @@ for where in dynamic-v2 training-v2; do
     --out "results/eval/memory_ablation_v2_ppo_tao-$where.json"
 done
 # Goal rate against environment steps and wall-clock, every agent (REPORT: "At convergence")
+P=results/runs/v2_peers
 python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
-  --peers results/runs/v2_peers/ppo-training-v2 \
-  --evals results/eval/v2 results/eval/v2_td3_stacked results/eval/v2_tao_td3_h1 results/eval/v2_ppo \
+  --peers $P/{ppo,ppo_window,ppo_tao,rejax_sac,rejax_td3}-training-v2 \
+  --evals results/eval/v2 results/eval/v2_td3_stacked results/eval/v2_tao_td3_h1 \
+  results/eval/v2_{ppo,ppo_window,ppo_tao,rejax_sac,rejax_td3} \
   --scenario training-v2 --out results/figures/v2/convergence.png --table results/tables_v2_cost.md
 python scripts/plot_convergence.py --ours results/runs/v2/{tao_td3,td3,sac,td3_stacked,tao_td3_h1} \
-  --peers results/runs/v2_peers/ppo-training-v2 results/runs/v2_peers/ppo-dynamic-v2 \
+  --peers $P/ppo-training-v2 $P/{ppo,ppo_window,ppo_tao}-dynamic-v2 \
   --evals results/eval/v2 results/eval/v2_td3_stacked results/eval/v2_tao_td3_h1 results/eval/v2_ppo \
-  results/eval/v2_ppo_dynamic --scenario dynamic-v2 --out results/figures/v2/convergence_dynamic.png \
-  --table results/tables_v2_cost_dynamic.md
+  results/eval/v2_{ppo,ppo_window,ppo_tao}_dynamic --scenario dynamic-v2 \
+  --out results/figures/v2/convergence_dynamic.png --table results/tables_v2_cost_dynamic.md
 
 # The ceiling among moving obstacles (issue 35): the clairvoyant reference, holding still and the
 # proven-avoidable share on dynamic-v2, beside every v2 agent and the peer PPO (the clairvoyant's
