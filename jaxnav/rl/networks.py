@@ -31,7 +31,7 @@ Backbone sharing (which params feed which head) is handled in ``jaxnav.rl.agents
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import flax.linen as nn
 import jax
@@ -108,7 +108,7 @@ class _GateKernel(nn.Module):
 
     features: int
     use_bias: bool
-    kernel_init: callable
+    kernel_init: Callable[..., jax.Array]  # flax initializer: (key, shape, dtype) -> array
 
     @nn.compact
     def __call__(self, in_dim: int):

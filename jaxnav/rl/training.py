@@ -19,7 +19,7 @@ runs until every seed's episode has ended.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -97,11 +97,13 @@ def run_episode(env: NavEnv, params: EnvParams, policy, key, obs0, state, histor
 
 
 class Trainer(NamedTuple):
-    init: callable
-    rollout: callable
-    train_episode: callable
-    train_chunk: callable
-    evaluate: callable
+    """The pure functions of `make_train`; `hp` (optional) overrides its hyperparameters, traced."""
+
+    init: Callable[..., TrainState]  # (key, hp=None) -> TrainState
+    rollout: Callable[..., Episode]  # (agent_params, key, env_params, explore, hp=None) -> Episode
+    train_episode: Callable[..., tuple]  # (ts, hp=None) -> (ts, log of one episode)
+    train_chunk: Callable[..., tuple]  # (ts, num_episodes, hp=None) -> (ts, log (num_episodes,))
+    evaluate: Callable[..., dict]  # (agent_params, key) -> goal, collision, timeout rates and return
 
 
 def make_train(
