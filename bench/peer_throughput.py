@@ -1,12 +1,13 @@
 """Training throughput of the peer agents (scripts/peer_agents.py's programs): environment steps
-per second for all seeds at once, and the wall-clock that each budget of the PPO ladder would take.
+per second for all seeds at once, and the wall-clock that each budget of the agent's ladder would take.
 
     python bench/peer_throughput.py                          # ppo, ppo_window, ppo_tao; 10 seeds
     python bench/peer_throughput.py --agents ppo_tao --updates 2 --repeats 3
     python bench/peer_throughput.py --agents rejax_sac rejax_td3 --updates 1024 --repeats 3
 
 Each agent's program is `peer_training.Runner`'s chunk, as the runs use it, with `--updates`
-rejax updates (PPO: 256 envs x 128 steps each) per seed instead of a run's 80; the first call
+rejax updates (PPO: 256 envs x 128 steps each; SAC and TD3: one step of 16 envs, an even number
+for TD3, whose iteration is two) per seed instead of a run's 80; the first call
 (compilation) is not timed, then the median of `--repeats` calls, each from the same initial state
 (for SAC and TD3, the state once their replay is filled, when their updates begin).
 A chunk returns the train state and the episode totals, so XLA keeps all of its work. Needs rejax
@@ -32,8 +33,7 @@ from jaxnav.timing import median_time  # noqa: E402
 def steps_per_second(agent: str, env: str, seeds: int, updates: int, repeats: int) -> tuple[float, float]:
     """-> (median seconds of one chunk, environment steps per second for all seeds)."""
     settings = peer_training.SETTINGS[agent]
-    unit = settings.get("num_envs", 1) * settings.get("num_steps", 1)
-    steps = unit * updates
+    steps = settings.get("num_envs", 1) * settings.get("num_steps", 1) * updates  # TD3: updates must be even
     config = peer_training.PeerConfig(agent=agent, env=env, seeds=seeds, total_steps=steps, log_every=steps,
                                       chunk_logs=1, budgets=(steps,))
     runner = peer_training.Runner(config)

@@ -92,6 +92,11 @@ python scripts/compare_runs.py "results/eval/v2_ppo/eval.json:ppo steps=5242880"
 # Memory at the budgets the machine allows (results/peers_plan.md, "Budgets of the memory
 # variants"), dynamic-v2 first; each run keeps the plan's config and stops at its budget
 peer_run ppo dynamic-v2 --until 20971520
+# How the two plain PPOs' episodes end, seed 0 (why the one trained on dynamic-v2 times out on static maps;
+# here, before PPO on training-v2 goes on past 21M: the census flies every policy of a folder)
+python scripts/census.py --policies results/policies/v2_peers/ppo-dynamic-v2 results/policies/v2_peers/ppo-training-v2 \
+  --algos ppo --env static3-v2 training-v2 dynamic-v2 --episodes 1000 --seed 0 --policy-seed 0 \
+  --out results/eval/census_v2_ppo_peers.json --table results/tables_v2_census_ppo_peers.md
 peer_run ppo_window dynamic-v2 --until 20971520
 peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
 peer_run ppo_window training-v2 --until 20971520
@@ -112,10 +117,6 @@ peer_eval ppo_window-training-v2 v2_ppo_window ppo_window
 peer_eval ppo_tao-training-v2 v2_ppo_tao ppo_tao
 peer_eval rejax_sac-training-v2 v2_rejax_sac rejax_sac
 peer_eval rejax_td3-training-v2 v2_rejax_td3 rejax_td3
-# How the two plain PPOs' episodes end, seed 0 (why the one trained on dynamic-v2 times out on static maps)
-python scripts/census.py --policies results/policies/v2_peers/ppo-dynamic-v2 results/policies/v2_peers/ppo-training-v2 \
-  --algos ppo --env static3-v2 training-v2 dynamic-v2 --episodes 1000 --seed 0 --policy-seed 0 \
-  --out results/eval/census_v2_ppo_peers.json --table results/tables_v2_census_ppo_peers.md
 for a in sac td3; do  # rejax's against jaxnav's at about equal data, and against PPO
   python scripts/compare_runs.py "results/eval/v2/eval.json:$a" "results/eval/v2_rejax_$a/eval.json:rejax_$a steps=1048576"
   for steps in 5242880 20971520; do

@@ -87,6 +87,7 @@ def test_every_agent_has_a_committed_run_that_chunks(agent):
     config = pt.PeerConfig.for_agent(agent)  # __post_init__ checks the chunking against the agent's update
     if agent in pt.OFF_POLICY:
         assert (config.total_steps, config.chunk_steps, config.budgets) == (2**20, 2**17, (2**20,))
+        assert config.update_steps == (32 if agent == "rejax_td3" else 16)  # TD3: two steps of 16 envs
     else:
         assert config == pt.PeerConfig(agent=agent) and config.budgets == (5_242_880, 20_971_520, 52_428_800)
 
@@ -101,6 +102,8 @@ def test_an_exported_sac_or_td3_policy_acts_as_rejaxs_actor(agent, tmp_path):
     ts = pt.train(config, str(tmp_path), log=lambda *_: None, runner=runner)
     spec, stacked, meta = peers.load_policies(str(tmp_path / f"policy_{steps}"))
     assert meta["env_steps"] == steps and spec.network == pt.AGENTS[agent][1] and spec.hidden == (256, 256)
+    kernels = [x.shape for x in jax.tree.leaves(stacked["actor"]) if x.ndim == 3]  # (seeds, in, out)
+    assert (2, 23, 256) in kernels and sorted({k[2] for k in kernels}) == [2, 256]
     obs = jax.random.uniform(jax.random.PRNGKey(3), (7, 23), minval=0.0, maxval=2.0)
     algo = runner.algo
     for seed in range(2):
@@ -112,8 +115,10 @@ def test_an_exported_sac_or_td3_policy_acts_as_rejaxs_actor(agent, tmp_path):
         else:
             theirs = algo.actor.apply(state.actor_ts.params, normed)
         np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-5, atol=1e-6)
-    init = runner.algo.init_state(jax.random.PRNGKey(0))
-    assert not np.allclose(jax.tree.leaves(init.actor_ts.params)[0], jax.tree.leaves(ts.actor_ts.params)[0][0])
+    init = runner.init()  # the same seeds' states before training: every seed's actor has moved
+    for before, after in zip(jax.tree.leaves(init.actor_ts.params), jax.tree.leaves(ts.actor_ts.params)):
+        if before.ndim == 3:
+            assert all(not np.allclose(before[s], after[s]) for s in range(2))
 
 
 def test_peer_config_refuses_what_it_cannot_chunk():
@@ -125,6 +130,8 @@ def test_peer_config_refuses_what_it_cannot_chunk():
         pt.PeerConfig(total_steps=4 * UPDATE, log_every=UPDATE, chunk_logs=2, budgets=(3 * UPDATE,))
     with pytest.raises(ValueError, match="one update's steps"):
         pt.PeerConfig(total_steps=4 * 1000, log_every=1000, chunk_logs=2, budgets=())
+    with pytest.raises(ValueError, match=r"one update's steps \(32\)"):  # rejax's TD3 steps 2 x 16 envs at a time
+        pt.PeerConfig.for_agent("rejax_td3", total_steps=4 * 48, log_every=48, chunk_logs=2, budgets=())
 
 
 @pytest.mark.parametrize("until", [UPDATE, 6 * UPDATE, 0, -2 * UPDATE])

@@ -163,9 +163,17 @@ class PeerConfig:
         bad = [b for b in self.budgets if b % chunk or not 0 < b <= self.total_steps]
         if bad:
             raise ValueError(f"budgets {bad} must be multiples of {chunk} in (0, total_steps]")
-        unit = self.settings().get("num_envs", 1) * self.settings().get("num_steps", 1)
-        if self.log_every % unit:
-            raise ValueError(f"log_every ({self.log_every}) must be a multiple of one update's steps ({unit})")
+        if self.log_every % self.update_steps:
+            raise ValueError(f"log_every ({self.log_every}) must be a multiple of one update's steps "
+                             f"({self.update_steps})")
+
+    @property
+    def update_steps(self) -> int:
+        """Environment steps per seed of one rejax training iteration: PPO's rollout (envs x
+        steps), SAC's step of all envs, TD3's `policy_delay` (rejax's default, 2) such steps."""
+        settings = self.settings()
+        unit = settings.get("num_envs", 1) * settings.get("num_steps", 1)
+        return unit * (settings.get("policy_delay", 2) if AGENTS[self.agent][0] == "TD3" else 1)
 
     @property
     def chunk_steps(self) -> int:
@@ -187,8 +195,8 @@ class PeerConfig:
         return cls(agent=agent, **{**ladder, **changes})
 
 
-# rejax's SAC and TD3 spend most of their time in gradient steps, about 7x PPO's time per
-# environment step (bench/peer_throughput.py; results/peers_plan.md). Their budget is the data
+# rejax's SAC and TD3 spend most of their time in gradient steps, about 38x and 31x PPO's time
+# per environment step (bench/peer_throughput.py; results/peers_plan.md). Their budget is the data
 # jaxnav's own SAC and TD3 get by the paper's protocol (1.12M and 1.19M steps per seed over 10,000
 # episodes, results/runs/v2): 2^20 steps per seed, in chunks of 131,072 steps.
 OFF_POLICY = ("rejax_sac", "rejax_td3")
