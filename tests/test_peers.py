@@ -2,6 +2,7 @@
 jaxnav alone: a resumed run equals the uninterrupted one, the learning curve counts every ended
 episode, and an exported policy acts as rejax's own deterministic actor does."""
 import csv
+import dataclasses
 import os
 
 import chex
@@ -52,6 +53,19 @@ def test_a_resumed_run_equals_the_uninterrupted_one(runner, uninterrupted, tmp_p
 
 
 @pytest.mark.slow
+def test_checkpointing_every_row_changes_no_result(uninterrupted, tmp_path):
+    # ppo_tao's committed run checkpoints every row (pt.RUNS): the same run in other chunks
+    out, whole = uninterrupted
+    rowwise = dataclasses.replace(tiny(), chunk_logs=1)
+    ts = pt.train(rowwise, str(tmp_path), log=lambda *_: None)
+    chex.assert_trees_all_equal(jax.tree.leaves(whole), jax.tree.leaves(ts))
+    with open(os.path.join(out, "curve.csv")) as f, open(tmp_path / "curve.csv") as g:
+        assert sorted(f) == sorted(g)  # the same rows; each chunk writes its rows seed by seed
+    with open(tmp_path / "chunks.csv") as f:
+        assert len(f.readlines()) == 1 + 4  # four chunks of one row each
+
+
+@pytest.mark.slow
 def test_the_curve_counts_every_ended_episode(uninterrupted):
     out, whole = uninterrupted
     with open(os.path.join(out, "curve.csv")) as f:
@@ -89,7 +103,8 @@ def test_every_agent_has_a_committed_run_that_chunks(agent):
         assert (config.total_steps, config.chunk_steps, config.budgets) == (2**20, 2**17, (2**20,))
         assert config.update_steps == (32 if agent == "rejax_td3" else 16)  # TD3: two steps of 16 envs
     else:
-        assert config == pt.PeerConfig(agent=agent) and config.budgets == (5_242_880, 20_971_520, 52_428_800)
+        assert config.budgets == (5_242_880, 20_971_520, 52_428_800) and config.total_steps == 52_428_800
+        assert config.chunk_steps == (524_288 if agent == "ppo_tao" else 2_621_440)
 
 
 @pytest.mark.slow

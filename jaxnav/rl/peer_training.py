@@ -189,10 +189,9 @@ class PeerConfig:
 
     @classmethod
     def for_agent(cls, agent: str, **changes) -> PeerConfig:
-        """The committed run of `agent`: PPO's ladder for the PPO agents, `OFF_POLICY_LADDER` for
-        rejax's SAC and TD3; `changes` as in `dataclasses.replace`."""
-        ladder = OFF_POLICY_LADDER if agent in OFF_POLICY else {}
-        return cls(agent=agent, **{**ladder, **changes})
+        """The committed run of `agent` (the defaults, changed by `RUNS`); `changes` as in
+        `dataclasses.replace`."""
+        return cls(agent=agent, **{**RUNS.get(agent, {}), **changes})
 
 
 # rejax's SAC and TD3 spend most of their time in gradient steps, about 38x and 31x PPO's time
@@ -201,6 +200,10 @@ class PeerConfig:
 # episodes, results/runs/v2): 2^20 steps per seed, in chunks of 131,072 steps.
 OFF_POLICY = ("rejax_sac", "rejax_td3")
 OFF_POLICY_LADDER = {"total_steps": 1_048_576, "log_every": 32_768, "chunk_logs": 4, "budgets": (1_048_576,)}
+# Where an agent's committed run differs from PeerConfig's defaults. `ppo_tao` checkpoints every
+# row (2^19 steps, about 22 min for its four seeds rather than 1.8 h), so that a stop loses less;
+# the chunking changes no result (tests/test_peers.py).
+RUNS = {"ppo_tao": {"chunk_logs": 1}, **{agent: OFF_POLICY_LADDER for agent in OFF_POLICY}}
 
 
 def make_env(config: PeerConfig) -> tuple[EpisodeStatistics, EnvParams]:
