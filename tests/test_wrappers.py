@@ -11,6 +11,7 @@ from jaxnav.env.wrappers import (
     LevelPool,
     ObservationWindow,
     PoolParams,
+    _sample_levels,
     init_window,
     push_window,
     sample_pool,
@@ -93,7 +94,6 @@ def test_a_pool_needs_a_positive_size():
     with pytest.raises(ValueError, match="size must be an integer >= 1"):
         sample_pool(ENV, jax.random.PRNGKey(0), 0, PARAMS)
     assert isinstance(sample_pool(ENV, jax.random.PRNGKey(0), 3, PARAMS), PoolParams)
-    from jaxnav.env.wrappers import _sample_levels
     compiled = _sample_levels._cache_size()
     sample_pool(ENV, jax.random.PRNGKey(1), 3, PARAMS)  # another pool of the same size: the same program
     assert _sample_levels._cache_size() == compiled
