@@ -98,6 +98,10 @@ python scripts/census.py --policies results/policies/v2_peers/ppo-dynamic-v2 res
   --algos ppo --env static3-v2 training-v2 dynamic-v2 --episodes 1000 --seed 0 --policy-seed 0 \
   --out results/eval/census_v2_ppo_peers.json --table results/tables_v2_census_ppo_peers.md
 peer_run ppo_window dynamic-v2 --until 20971520
+# How the windowed PPO's episodes end, on the census's episodes of the plain PPOs above
+python scripts/census.py --policies results/policies/v2_peers/ppo_window-dynamic-v2 \
+  --algos ppo_window --env static3-v2 training-v2 dynamic-v2 --episodes 1000 --seed 0 --policy-seed 0 \
+  --out results/eval/census_v2_ppo_window_dynamic.json --table results/tables_v2_census_ppo_window_dynamic.md
 peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
 peer_run ppo_window training-v2 --until 20971520
 peer_run ppo_tao training-v2 --seeds 4 --until 5242880
