@@ -56,9 +56,11 @@ def main(argv=None):
     actor = MyActor()
     keys = jax.random.split(jax.random.PRNGKey(0), args.seeds)
     params = jax.vmap(lambda k: actor.init(k, jnp.zeros((1, obs_dim))))(keys)  # leading seed axis S
-    # The running statistics your trainer normalised observations with, one set per seed (S, obs_dim).
-    obs_mean = np.zeros((args.seeds, obs_dim), np.float32)
-    obs_var = np.ones((args.seeds, obs_dim), np.float32)
+    # The running statistics your trainer normalised observations with, one set per seed (S, obs_dim);
+    # made up here, but not the identity, so that the check below covers the normalisation too.
+    rng = np.random.default_rng(0)
+    obs_mean = rng.uniform(0.0, 1.0, (args.seeds, obs_dim)).astype(np.float32)
+    obs_var = rng.uniform(0.5, 2.0, (args.seeds, obs_dim)).astype(np.float32)
 
     spec = peers.PeerSpec(algorithm="ppo", network="gaussian_mlp", hidden=HIDDEN, activation="tanh", history=1,
                           normalize=True)
@@ -70,7 +72,8 @@ def main(argv=None):
     # Loaded back as eval.py loads it: it acts as the network it came from (the mean, clipped to [-1, 1]).
     hp, stacked, meta = policies.load_policies(args.out)
     obs = jax.random.uniform(jax.random.PRNGKey(1), (32, obs_dim))
-    mine = jnp.clip(jax.vmap(lambda p: actor.apply(p, obs))(params), -1.0, 1.0)  # (S, 32, 2)
+    normed = (obs - obs_mean[:, None]) / jnp.sqrt(obs_var[:, None] + peers.NORM_EPS)  # (S, 32, obs_dim)
+    mine = jnp.clip(jax.vmap(actor.apply)(params, normed), -1.0, 1.0)  # (S, 32, 2)
     theirs = jax.vmap(lambda p: jax.vmap(lambda o: peers.deterministic_action(hp, p, o))(obs))(stacked)
     print(f"wrote {args.out}; largest action difference from MyActor: {float(jnp.max(jnp.abs(mine - theirs))):.1e}")
 
