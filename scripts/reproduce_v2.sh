@@ -104,6 +104,10 @@ python scripts/census.py --policies results/policies/v2_peers/ppo_window-dynamic
   --out results/eval/census_v2_ppo_window_dynamic.json --table results/tables_v2_census_ppo_window_dynamic.md
 peer_run ppo_tao dynamic-v2 --seeds 4 --until 5242880
 peer_run ppo_window training-v2 --until 20971520
+# How the windowed PPO trained on training-v2 ends its episodes, on the same census episodes
+python scripts/census.py --policies results/policies/v2_peers/ppo_window-training-v2 \
+  --algos ppo_window --env static3-v2 training-v2 dynamic-v2 --episodes 1000 --seed 0 --policy-seed 0 \
+  --out results/eval/census_v2_ppo_window_training.json --table results/tables_v2_census_ppo_window_training.md
 peer_run ppo_tao training-v2 --seeds 4 --until 5242880
 # rejax's SAC and TD3 at the data jaxnav's own get (results/peers_plan.md, "Budget of rejax's
 # SAC and TD3"): 2^20 steps per seed, their default in scripts/peer_agents.py
