@@ -2,13 +2,14 @@
 
     python scripts/peer_agents.py --agent ppo --env training-v2 --out RUNS/v2_peers/ppo
 
-Run again with the same flags and folder to resume from the last checkpoint (every 2.6M
-environment steps per seed for PPO, 131,072 for rejax's SAC and TD3); the resumed run equals an
-uninterrupted one (tests/test_peers.py). The folder gets config.json (every setting, and which
-differ from rejax's defaults and why), curve.csv (the goal, collision and timeout rates of the
-training episodes per 2^19 steps and seed, 2^15 for SAC and TD3), chunks.csv (wall-clock and
-steps/s per chunk) and policy_<steps>/ at each budget of the ladder: peer policy folders that
-`eval.py --policies` flies with jaxnav alone. Needs rejax (`pip install -e '.[peers]'`). The
+Run again with the same flags and folder to resume from the last checkpoint (every 2,621,440
+environment steps per seed for ppo and ppo_window, 524,288 for ppo_tao, 131,072 for rejax's SAC
+and TD3: `peer_training.RUNS`); the resumed run equals an uninterrupted one (tests/test_peers.py).
+The folder gets config.json (every setting, and which differ from rejax's defaults and why),
+curve.csv (the goal, collision and timeout rates of the training episodes per 2^19 steps and
+seed, 2^15 for SAC and TD3), chunks.csv (wall-clock and steps/s per chunk) and policy_<steps>/ at
+each budget of the ladder and at --steps: peer policy folders that `eval.py --policies` flies
+with jaxnav alone. Needs rejax (`pip install -e '.[peers]'`). The
 settings are `jaxnav.rl.peer_training`'s, fixed before any evaluation of these agents.
 """
 from __future__ import annotations
@@ -37,11 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="run folder (resumed when it holds a checkpoint)")
     args = p.parse_args(argv)
     try:
-        defaults = peer_training.PeerConfig.for_agent(args.agent)
-        steps = defaults.total_steps if args.steps is None else args.steps
-        budgets = tuple(b for b in defaults.budgets if b <= steps) or (steps,)
-        config = peer_training.PeerConfig.for_agent(args.agent, env=args.env, seeds=args.seeds, total_steps=steps,
-                                                    budgets=budgets)
+        config = peer_training.run_config(args.agent, args.env, args.seeds, args.steps)
         peer_training.checked_until(config, args.until)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)

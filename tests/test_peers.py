@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxnav.env.worlds
 from jaxnav.rl import peers
 
 rejax = pytest.importorskip("rejax")
@@ -40,8 +41,11 @@ def uninterrupted(runner, tmp_path_factory):
 def test_a_resumed_run_equals_the_uninterrupted_one(runner, uninterrupted, tmp_path):
     out, whole = uninterrupted
     pt.train(tiny(), str(tmp_path), log=lambda *_: None, until=2 * UPDATE, runner=runner)  # one chunk
+    # the next chunk's rows are written before its checkpoint; a stop between the two leaves them
     with open(tmp_path / "curve.csv", "a") as f:
-        f.write("0,999999999,1,0.5,0.5,0.0,1.0,1.0\n")  # a row written after the checkpoint, then a stop
+        f.write(f"0,{3 * UPDATE},1,0.5,0.5,0.0,1.0,1.0\n")
+    with open(tmp_path / "chunks.csv", "a") as f:
+        f.write(f"{4 * UPDATE},1.0,1,99999.0\n")
     resumed = pt.train(tiny(), str(tmp_path), log=lambda *_: None, runner=runner)
     # rejax makes a new state class per init, so the trees' leaves are compared, bit for bit
     chex.assert_trees_all_equal(jax.tree.leaves(whole), jax.tree.leaves(resumed))
@@ -161,6 +165,84 @@ def test_peer_spec_refuses_an_unknown_network():
         peers.PeerSpec("ppo", "lstm", (64,), "swish", 1, True)
     with pytest.raises(ValueError, match="history must be"):
         peers.PeerSpec("ppo", "gaussian_mlp", (64,), "swish", 0, True)
+    with pytest.raises(ValueError, match="algorithm must be one of"):  # eval.py would skip it unflown
+        peers.PeerSpec("dqn", "gaussian_mlp", (64,), "swish", 1, True)
+    for hidden in [(), (64, 0), (64.0,)]:
+        with pytest.raises(ValueError, match="hidden must be one or more layer sizes"):
+            peers.PeerSpec("ppo", "gaussian_mlp", hidden, "swish", 1, True)
+    with pytest.raises(ValueError, match="activation is TAO-TD3's, leaky_relu"):  # Backbone fixes it
+        peers.PeerSpec("ppo_tao", "tao_gaussian", (128, 64), "tanh", 20, True, lstm_size=64)
+
+
+def test_the_flown_peers_are_the_trained_ones():
+    assert set(peers.ALGORITHMS) == set(pt.AGENTS)
+    assert {pt.AGENTS[a][1] for a in pt.AGENTS} == set(peers.NETWORKS)
+
+
+def _rewrite_spec(folder, **changes):
+    import json
+    with open(folder / "policy.json") as f:
+        meta = json.load(f)
+    with open(folder / "policy.json", "w") as f:
+        json.dump({**meta, **changes}, f)
+
+
+@pytest.mark.skipif(not os.path.isdir(os.path.join(os.path.dirname(__file__), "..", "results", "policies",
+                                                   "v2_peers")), reason="needs the committed results/")
+def test_a_policy_file_whose_params_are_another_network_is_refused(tmp_path):
+    import shutil
+    shipped = os.path.join(os.path.dirname(__file__), "..", "results", "policies", "v2_peers")
+    for name, changes, what in [
+        ("ppo-training-v2", {"hidden": [64]}, "layers"),  # Dense_1 would be skipped unflown
+        ("ppo-training-v2", {"hidden": [64, 32]}, "hidden"),
+        ("ppo-training-v2", {"history": 20}, "obs_mean"),  # reads 20 rows, was trained on one
+        ("ppo_window-training-v2", {"history": 1}, "obs_mean"),
+        ("ppo-training-v2", {"network": "deterministic_mlp", "algorithm": "rejax_td3"}, "not a deterministic_mlp"),
+    ]:
+        folder = tmp_path / f"{name}-{what}"
+        shutil.copytree(os.path.join(shipped, name, "policy_5242880"), folder)
+        peers.load_policies(str(folder))  # as shipped: loads
+        _rewrite_spec(folder, **changes)
+        with pytest.raises(ValueError, match=what):
+            peers.load_policies(str(folder))
+
+
+def test_peer_config_names_its_world_and_refuses_what_it_would_ignore():
+    assert pt.PeerConfig(env="training").env == f"training-{jaxnav.env.worlds.LATEST}"  # policy files name it
+    with pytest.raises(ValueError, match="history is the window of ppo_window and ppo_tao"):
+        pt.PeerConfig(agent="ppo", history=5)
+    assert pt.PeerConfig(agent="ppo_window", history=5).window == 5
+    with pytest.raises(ValueError, match=r"total_steps must be below 2\^31"):
+        pt.PeerConfig(total_steps=2**31, budgets=())
+
+
+def test_a_run_ends_with_a_policy_at_its_steps():
+    config = pt.run_config("ppo", "dynamic-v2", 4, steps=10_485_760)
+    assert config.budgets == (5_242_880, 10_485_760) and config.total_steps == 10_485_760 and config.seeds == 4
+    assert pt.run_config("rejax_sac").budgets == (2**20,) and pt.run_config("ppo") == pt.PeerConfig.for_agent("ppo")
+
+
+def test_a_folder_of_another_run_or_another_runner_is_refused(runner, tmp_path):
+    import json
+    with pytest.raises(ValueError, match="runner is for"):
+        pt.train(dataclasses.replace(tiny(), seed=1), str(tmp_path), runner=runner)
+    record = {"config": dataclasses.asdict(tiny()), "rejax_settings": {**pt.rejax_settings(runner.algo),
+                                                                       "learning_rate": 1e-3},
+              "changed_from_rejax_defaults": tiny().settings()}
+    with open(tmp_path / "config.json", "w") as f:
+        json.dump(record, f)
+    with pytest.raises(ValueError, match="holds a run of another rejax_settings"):
+        pt.train(tiny(), str(tmp_path), runner=runner)
+    assert os.listdir(tmp_path) == ["config.json"]
+
+
+def test_a_diverged_run_is_stopped_before_it_saves():
+    from types import SimpleNamespace
+    fine = SimpleNamespace(params={"w": np.ones(3)})
+    pt._check_finite(SimpleNamespace(actor_ts=fine, critic_ts=fine), 7)
+    nan = SimpleNamespace(params={"w": np.array([1.0, np.nan])})
+    with pytest.raises(FloatingPointError, match="after 7 steps per seed"):
+        pt._check_finite(SimpleNamespace(actor_ts=fine, critic_ts=nan), 7)
 
 
 def test_a_window_policy_reads_the_whole_window_and_a_plain_one_the_last_row(tmp_path):

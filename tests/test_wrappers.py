@@ -46,24 +46,41 @@ def test_the_window_pads_at_reset_and_restarts_where_an_episode_ends():
     wrapped = ObservationWindow(ENV, H)
     assert wrapped.observation_space(PARAMS).shape == (H, ENV.obs_dim) and wrapped == ObservationWindow(ENV, H)
     assert hash(wrapped) == hash(ObservationWindow(ENV, H)) and wrapped != ObservationWindow(ENV, H + 1)
-    obs0, _, (window, _, _, done, _) = jax.jit(lambda: run(wrapped, PARAMS, 120))()
-    _, _, (plain, _, _, plain_done, _) = jax.jit(lambda: run(ENV, PARAMS, 120))()
+    obs0, _, (window, _, _, done, info) = jax.jit(lambda: run(wrapped, PARAMS, 120))()
+    _, _, (plain, _, _, plain_done, plain_info) = jax.jit(lambda: run(ENV, PARAMS, 120))()
     np.testing.assert_array_equal(done, plain_done)  # the wrapper changes nothing the env does
     assert bool(done.any()), "no episode ended in 120 steps: the test would not see a restart"
     np.testing.assert_array_equal(obs0, np.broadcast_to(obs0[:, :1], obs0.shape))  # H copies of o_0
     for e in range(N):  # rebuilt from the plain observations the way TAO-TD3's loop does
         w = init_window(obs0[e, -1], H)
         for t in range(120):
+            # the pre-reset observation is the ended episode's last window, as the observation is a window
+            np.testing.assert_array_equal(info["final_observation"][t, e],
+                                          push_window(w, plain_info["final_observation"][t, e]))
             w = tao.reset_window_where(plain_done[t, e], w, plain[t, e])
             np.testing.assert_array_equal(window[t, e], w)
+    assert info["final_observation"].shape == window.shape
 
 
 @pytest.mark.slow
 def test_episode_statistics_count_what_the_steps_report():
     counted = EpisodeStatistics(ENV)
-    _, last, (_, _, reward, done, info) = jax.jit(lambda: run(counted, PARAMS, 150))()
+    _, last, (_, states, reward, done, info) = jax.jit(lambda: run(counted, PARAMS, 150))()
     totals = jax.device_get(last.totals)
     done, goal, collision = (np.asarray(x) for x in (done, info["goal"], info["collision"]))
+    reward = np.asarray(reward)
+    returns = np.zeros(N)  # each ended episode's return and length, summed from the rewards
+    want_return, want_length = np.zeros(N), np.zeros(N, np.int64)
+    steps = np.zeros(N, np.int64)
+    for t in range(150):
+        returns += reward[t]
+        steps += 1
+        want_return += np.where(done[t], returns, 0.0)
+        want_length += np.where(done[t], steps, 0)
+        returns, steps = np.where(done[t], 0.0, returns), np.where(done[t], 0, steps)
+    np.testing.assert_allclose(totals.return_sum, want_return, rtol=1e-5)
+    np.testing.assert_array_equal(totals.length_sum, want_length)
+    np.testing.assert_array_equal(np.asarray(states.episode_length[-1]), steps)
     np.testing.assert_array_equal(totals.episodes, done.sum(0))
     np.testing.assert_array_equal(totals.goals, (done & goal).sum(0))
     np.testing.assert_array_equal(totals.collisions, (done & collision).sum(0))
@@ -88,6 +105,17 @@ def test_a_pool_resets_from_its_levels_only_and_one_program_serves_any_pool():
         assert all(any(np.allclose(g, k) for k in known) for g in goals.reshape(-1, 2)), "a goal outside the pool"
         assert all(any(np.allclose(s, k) for k in np.asarray(pp.levels.start)) for s in starts)
     assert roll._cache_size() == 1  # the pool is traced: a new buffer of the same size compiles nothing
+
+
+def test_a_pool_wraps_the_env_itself_and_wrappers_do_not_forward_what_would_bypass_them():
+    with pytest.raises(ValueError, match=r"ObservationWindow\(LevelPool\(env\), 20\)"):
+        LevelPool(ObservationWindow(ENV, 3))  # its resets would skip the window
+    windowed = ObservationWindow(LevelPool(ENV), 3)
+    assert windowed.observation_space(sample_pool(ENV, jax.random.PRNGKey(0), 2, PARAMS)).shape == (3, ENV.obs_dim)
+    for name in ("step_env", "reset_env", "reset_to_level"):
+        with pytest.raises(AttributeError, match="would bypass the wrapper"):
+            getattr(EpisodeStatistics(ENV), name)
+    assert ObservationWindow(ENV, 3).obs_dim == ENV.obs_dim  # the rest is forwarded
 
 
 def test_a_pool_needs_a_positive_size():

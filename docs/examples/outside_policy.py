@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxnav
+from jaxnav.env import scenarios
 from jaxnav.rl import peers, policies, rollouts, statistics
 
 HIDDEN = (64, 64)
@@ -51,7 +52,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=2)
     args = ap.parse_args(argv)
 
-    env, env_params = jaxnav.make(args.env)
+    name = scenarios.full_name(args.env)  # versioned: a bare "training" is today's world's
+    env, env_params = jaxnav.make(name)
     obs_dim = env.observation_space(env_params).shape[0]
     actor = MyActor()
     keys = jax.random.split(jax.random.PRNGKey(0), args.seeds)
@@ -64,7 +66,7 @@ def main(argv=None):
 
     spec = peers.PeerSpec(algorithm="ppo", network="gaussian_mlp", hidden=HIDDEN, activation="tanh", history=1,
                           normalize=True)
-    trained = {"env": args.env, "world": policies.policy_world({"env": args.env}), "seeds": args.seeds,
+    trained = {"env": name, "world": scenarios.split_name(name)[1], "seeds": args.seeds,
                "library": "my own PPO, untrained"}
     peers.save_policies(args.out, spec, {"actor": to_peer_layout(params), "obs_mean": obs_mean, "obs_var": obs_var},
                         trained)
@@ -80,7 +82,7 @@ def main(argv=None):
     keys = rollouts.episode_keys(0, args.episodes)  # eval.py --seed 0: its maps, starts and goals
     per_seed = statistics.seed_metrics(rollouts.evaluate(env, env_params, hp, stacked, keys), float(env_params.dt))
     s = statistics.across_seeds(per_seed["goal_rate"])
-    print(f"{policies.policy_name(meta)} on {args.env}, {args.episodes} episodes: goal_rate {s['mean']:.3f} "
+    print(f"{policies.policy_name(meta)} on {name}, {args.episodes} episodes: goal_rate {s['mean']:.3f} "
           f"({s['n']} seeds)")
     print(f"python eval.py --policies {args.out} --algos ppo --env all-v2 --episodes 3000 --no-reference")
 

@@ -73,6 +73,11 @@ def reset_window_where(done: jax.Array, window: jax.Array, obs: jax.Array) -> ja
     return jnp.where(done, fresh, push_window(window, obs))
 
 
+# The wrapped env's entry points that skip its auto-reset or its reset: not forwarded, since a
+# wrapper defines only reset and step, and what reached them through it would go unwrapped.
+_BYPASSING = ("step_env", "reset_env", "reset_to_level")
+
+
 class _Wrapper:
     """Forwards what it does not define to the wrapped env; equal when the wrapped envs and the
     wrapper's own settings are equal."""
@@ -91,6 +96,9 @@ class _Wrapper:
     def __getattr__(self, name: str) -> Any:
         if name.startswith("__") or name == "_env":
             raise AttributeError(name)
+        if name in _BYPASSING:
+            raise AttributeError(f"{type(self).__name__} has no {name}: the wrapped env's would bypass the wrapper; "
+                                 f"use reset and step, and wrap LevelPool(env) in the other wrappers, not inside them")
         return getattr(self._env, name)
 
     def __eq__(self, other) -> bool:
@@ -147,10 +155,13 @@ class ObservationWindow(_Wrapper):
 
     def step(self, key, state: WindowState, action, params=None
              ) -> tuple[jax.Array, WindowState, jax.Array, jax.Array, dict[str, Any]]:
-        """One auto-resetting step -> window (H, obs_dim), state, reward, done, info; info's
-        pre-reset observation (`obs`) is the single last observation of the ended episode."""
+        """One auto-resetting step -> window (H, obs_dim), state, reward, done, info; where the
+        wrapped env gives the pre-reset observation (`info["final_observation"]`), it becomes the
+        ended episode's last window, (H, obs_dim) like the observation."""
         obs, env_state, reward, done, info = self._env.step(key, state.env_state, action, params)
         window = reset_window_where(done, state.window, obs)
+        if "final_observation" in info:
+            info = {**info, "final_observation": push_window(state.window, info["final_observation"])}
         return window, WindowState(env_state, window), reward, done, info
 
 
@@ -228,7 +239,14 @@ class LevelPool(_Wrapper):
     world's own sampler (`sample_pool`) or is any level set (`jaxnav.env.levels.load`, a UED
     buffer). What it changes: training meets an empirical distribution of N maps rather than the
     world's, so a policy may overfit a small pool; see docs/environment.md for the size we
-    recommend. The wrapped env's own behaviour, and `NavEnv` without this wrapper, are unchanged."""
+    recommend. The wrapped env's own behaviour, and `NavEnv` without this wrapper, are unchanged.
+    It wraps the `NavEnv` itself; the other wrappers go outside it: `ObservationWindow(LevelPool(env))`."""
+
+    def __init__(self, env):
+        if isinstance(env, _Wrapper):
+            raise ValueError(f"LevelPool wraps the NavEnv itself, got {env!r}: put the other wrappers outside it, "
+                             "e.g. ObservationWindow(LevelPool(env), 20)")
+        super().__init__(env)
 
     @property
     def default_params(self) -> NoReturn:

@@ -327,16 +327,17 @@ def load_checkpoint(out_dir: str, like: training.TrainState) -> training.TrainSt
     return ocp.StandardCheckpointer().restore(path, like)
 
 
-def _drop_rows_after(path: str, episode: int) -> None:
-    """Forget CSV rows logged after the checkpoint (a stop between logging and saving), and a last
-    row cut short by a stop in the middle of writing it; no rows at all before any checkpoint."""
+def drop_rows_after(path: str, last: int, key: str = "episode") -> None:
+    """Forget CSV rows whose `key` column is past `last`, the checkpoint's (rows logged before a
+    stop could save the next one), and a last row cut short by a stop in the middle of writing
+    it; no rows at all before any checkpoint."""
     if not os.path.exists(path):
         return
     with open(path, newline="") as f:
         text = f.read()
     rows = list(csv.DictReader(text.splitlines()))
     complete = lambda r: None not in r and all(v not in (None, "") for v in r.values())
-    kept = [r for r in rows if complete(r) and int(r["episode"]) <= episode]
+    kept = [r for r in rows if complete(r) and int(r[key]) <= last]
     if not kept:
         os.remove(path)
     elif len(kept) != len(rows) or not text.endswith("\n"):
@@ -368,7 +369,9 @@ def export_policy(path: str, config: RunConfig, ts: training.TrainState) -> str:
     return path
 
 
-def _append_csv(path: str, rows: list[dict]) -> None:
+def append_csv(path: str, rows: list[dict]) -> None:
+    """Append `rows` (one dict a row, its keys the columns) to the CSV at `path`, the header first
+    if the file is new."""
     new = not os.path.exists(path)
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -468,7 +471,7 @@ def _prepare_folder(config: RunConfig, out_dir: str, done: int) -> None:
     """The CSVs cut back to episode `done` and the config written (process 0), then every process waits."""
     if distributed.is_main():
         for name in ("metrics.csv", "train_log.csv"):
-            _drop_rows_after(os.path.join(out_dir, name), done)
+            drop_rows_after(os.path.join(out_dir, name), done)
         os.makedirs(out_dir, exist_ok=True)
         with open(os.path.join(out_dir, "config.json"), "w") as f:
             json.dump(config.to_json(), f, indent=2)
@@ -538,9 +541,9 @@ def _log_rows(out_dir: str, tags: list[dict], done: int, blocks: int, block: int
     for b in range(blocks):
         episode = done + (b + 1) * block
         logged = slice(b * block, (b + 1) * block)
-        _append_csv(os.path.join(out_dir, "metrics.csv"), [
+        append_csv(os.path.join(out_dir, "metrics.csv"), [
             {"episode": episode, **tag, **{k: float(v[b, r]) for k, v in ev.items()}}
             for r, tag in enumerate(tags)])
-        _append_csv(os.path.join(out_dir, "train_log.csv"), [
+        append_csv(os.path.join(out_dir, "train_log.csv"), [
             {"episode": episode, **tag, **{k: float(np.mean(v[r, logged])) for k, v in chunk.items()}}
             for r, tag in enumerate(tags)])

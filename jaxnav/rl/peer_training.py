@@ -81,6 +81,8 @@ SETTINGS = {"ppo": PPO_SETTINGS, "ppo_window": PPO_SETTINGS, "ppo_tao": PPO_TAO_
             "rejax_td3": TD3_SETTINGS}
 
 
+# Not `networks.gaussian_log_prob`: the same density, rounded otherwise, and the committed
+# `ppo_tao` runs were trained with this one, so main resumes them to their own result.
 def _gaussian_log_prob(mean, log_std, action):
     return jnp.sum(-0.5 * ((action - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
 
@@ -134,6 +136,10 @@ class TaoValue(nn.Module):
         return nn.Dense(1)(h).squeeze(-1)
 
 
+HISTORY = 20  # PeerConfig's default window, the paper's H
+MAX_STEPS = 2**31  # rejax's global_step is int32
+
+
 @dataclasses.dataclass(frozen=True)
 class PeerConfig:
     """One run: `seeds` seeds of `agent` trained on `env` for `total_steps` environment steps
@@ -148,15 +154,22 @@ class PeerConfig:
     log_every: int = 524_288  # 2^19 environment steps a row: 16 PPO updates of 256 x 128
     chunk_logs: int = 5  # 2.6M steps a chunk
     budgets: tuple[int, ...] = (5_242_880, 20_971_520, 52_428_800)  # the PPO ladder: 10, 40 and 100 rows
-    history: int = 20  # the window of `ppo_window` (the paper's H)
+    history: int = HISTORY  # the window of `ppo_window` and `ppo_tao` (the paper's H)
 
     def __post_init__(self):
         if self.agent not in AGENTS:
             raise ValueError(f"agent must be one of {', '.join(AGENTS)}, got {self.agent!r}")
-        scenarios.full_name(self.env)  # raises on an unknown scenario
+        # versioned, so that the policy files name their world ("training" is today's world's)
+        object.__setattr__(self, "env", scenarios.full_name(self.env))
         for name in ("seeds", "total_steps", "log_every", "chunk_logs", "history"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.total_steps >= MAX_STEPS:
+            raise ValueError(f"total_steps must be below 2^31 = {MAX_STEPS:,} (rejax counts steps in int32), "
+                             f"got {self.total_steps:,}")
+        if AGENTS[self.agent][2] is None and self.history != HISTORY:
+            raise ValueError(f"history is the window of ppo_window and ppo_tao; {self.agent} reads the present "
+                             f"observation alone, so leave history at {HISTORY}, got {self.history!r}")
         chunk = self.chunk_steps
         if self.total_steps % chunk:
             raise ValueError(f"total_steps ({self.total_steps}) must be a multiple of log_every x chunk_logs ({chunk})")
@@ -192,6 +205,16 @@ class PeerConfig:
         """The committed run of `agent` (the defaults, changed by `RUNS`); `changes` as in
         `dataclasses.replace`."""
         return cls(agent=agent, **{**RUNS.get(agent, {}), **changes})
+
+
+def run_config(agent: str, env: str = "training-v2", seeds: int = 10, steps: int | None = None) -> PeerConfig:
+    """The committed run of `agent` on `env`, to `steps` environment steps per seed (None: the
+    top of its ladder); its policies are exported at the ladder's rungs up to `steps`, and at
+    `steps` itself."""
+    ladder = PeerConfig.for_agent(agent)
+    steps = ladder.total_steps if steps is None else steps
+    budgets = tuple(sorted({b for b in ladder.budgets if b <= steps} | {steps}))
+    return PeerConfig.for_agent(agent, env=env, seeds=seeds, total_steps=steps, budgets=budgets)
 
 
 # rejax's SAC and TD3 spend most of their time in gradient steps, about 38x and 31x PPO's time
@@ -238,7 +261,8 @@ def make_algo(config: PeerConfig) -> rejax.Algorithm:
         algo = algo.replace(actor=algo.actor.clone(hidden_layer_sizes=sizes),
                             critic=algo.critic.clone(hidden_layer_sizes=sizes))
     if AGENTS[config.agent][1] == "tao_gaussian":  # rejax keeps its modules as fields, replaceable
-        algo = algo.replace(actor=TaoGaussianPolicy(2, sizes, lstm_size), critic=TaoValue(sizes, lstm_size))
+        actor = TaoGaussianPolicy(env.action_space(params).shape[0], sizes, lstm_size)
+        algo = algo.replace(actor=actor, critic=TaoValue(sizes, lstm_size))
     return algo.replace(eval_callback=lambda algo, ts, rng: _totals(ts.env_state))
 
 
@@ -299,8 +323,6 @@ def export(path: str, config: PeerConfig, ts, steps: int, meta: dict | None = No
                                               **(meta or {})})
 
 
-CURVE_FIELDS = ("seed", "env_steps", "episodes", "goal_rate", "collision_rate", "timeout_rate", "return", "length")
-CHUNK_FIELDS = ("env_steps", "seconds", "steps_per_second", "wall_seconds")
 
 
 def curve_rows(totals: dict, first_row: int, config: PeerConfig, before: dict | None) -> tuple[list[dict], dict]:
@@ -324,31 +346,6 @@ def curve_rows(totals: dict, first_row: int, config: PeerConfig, before: dict | 
     return rows, {k: v[:, -1] for k, v in totals.items()}
 
 
-def _append(path: str, fields, rows: list[dict]) -> None:
-    new = not os.path.exists(path)
-    with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(fields))
-        if new:
-            writer.writeheader()
-        writer.writerows(rows)
-
-
-def _drop_after(path: str, steps: int) -> None:
-    """Forget CSV rows past the checkpoint (written before a stop could save the next one)."""
-    if not os.path.exists(path):
-        return
-    with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if None not in r.values() and "" not in r.values()]
-    kept = [r for r in rows if int(r["env_steps"]) <= steps]
-    if not kept:  # nothing before the checkpoint: start the file afresh, header included
-        os.remove(path)
-        return
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(kept)
-
-
 def checked_until(config: PeerConfig, until: int | None) -> int:
     """`until` (None: the whole run) if a run of `config` can stop there, else a ValueError."""
     until = config.total_steps if until is None else until
@@ -363,18 +360,21 @@ def train(config: PeerConfig, out: str, log=print, until: int | None = None,
     """Train (or resume) the run in folder `out` -> the state at `until` environment steps per
     seed (default: `config.total_steps`); a run already past `until` is a ValueError. Writes
     config.json, curve.csv, chunks.csv, checkpoint/ and policy_<steps>/ at each budget. A run
-    stopped at `until` resumes to the same result as one that went on, so a long run can be
-    taken in parts without changing its config."""
+    stopped at `until`, or anywhere, resumes to the same result as one that went on, so a long
+    run can be taken in parts without changing its config. A folder holding a run of another
+    config, other rejax settings or another rejax version is a ValueError."""
     until = checked_until(config, until)
+    if runner is not None and runner.config != config:
+        raise ValueError(f"runner is for {runner.config}, not for config {config}")
     os.makedirs(out, exist_ok=True)
     runner = runner or Runner(config)
     record = {"config": dataclasses.asdict(config), "rejax_settings": rejax_settings(runner.algo),
-              "changed_from_rejax_defaults": config.settings(), "devices": len(runner.sharding.mesh.devices.flat)}
+              "changed_from_rejax_defaults": config.settings(), "devices": len(runner.sharding.mesh.devices.flat),
+              "library": f"rejax {importlib.metadata.version('rejax')}"}
     config_path = os.path.join(out, "config.json")
     if os.path.exists(config_path):
         with open(config_path) as f:
-            if json.load(f)["config"] != json.loads(json.dumps(record["config"])):
-                raise ValueError(f"{out} holds a run of another config; use a new folder")
+            _check_same_run(json.load(f), json.loads(json.dumps(record)), out)
     with open(config_path, "w") as f:
         json.dump(record, f, indent=2)
     if os.path.isdir(os.path.join(out, "checkpoint")) or os.path.isdir(os.path.join(out, "checkpoint.old")):
@@ -386,7 +386,7 @@ def train(config: PeerConfig, out: str, log=print, until: int | None = None,
     if steps > until:
         raise ValueError(f"{out} is at {steps:,} steps per seed, past until ({until:,}); give a later until, or none")
     for name in ("curve.csv", "chunks.csv"):
-        _drop_after(os.path.join(out, name), steps)
+        experiment.drop_rows_after(os.path.join(out, name), steps, key="env_steps")
     before = None if steps == 0 else {k: np.asarray(v) for k, v in jax.device_get(_totals(ts.env_state)).items()}
     wall = _last_wall(os.path.join(out, "chunks.csv"))
     while steps < until:
@@ -397,21 +397,44 @@ def train(config: PeerConfig, out: str, log=print, until: int | None = None,
         rows, before = curve_rows(totals, steps // config.log_every, config, before)
         steps += config.chunk_steps
         wall += seconds
+        _check_finite(ts, steps)
+        # The rows and the policy before the checkpoint: a stop between them leaves rows past the
+        # checkpoint, which the resumed run drops and writes again, never a chunk without rows.
+        experiment.append_csv(os.path.join(out, "curve.csv"), rows)
+        experiment.append_csv(os.path.join(out, "chunks.csv"), [
+            {"env_steps": steps, "seconds": round(seconds, 2),
+             "steps_per_second": round(config.chunk_steps * config.seeds / seconds), "wall_seconds": round(wall, 2)}])
+        if steps in config.budgets:
+            export(os.path.join(out, f"policy_{steps}"), config, ts, steps, {"wall_seconds": round(wall, 1)})
         experiment.save_checkpoint(out, ts)
-        _append(os.path.join(out, "curve.csv"), CURVE_FIELDS, rows)
-        _append(os.path.join(out, "chunks.csv"), CHUNK_FIELDS,
-                [{"env_steps": steps, "seconds": round(seconds, 2),
-                  "steps_per_second": round(config.chunk_steps * config.seeds / seconds),
-                  "wall_seconds": round(wall, 2)}])
         last = [r for r in rows if r["env_steps"] == steps]
         log(f"{config.agent} {steps:>11,} steps per seed, {wall / 60:6.1f} min: goal "
             f"{np.nanmean([r['goal_rate'] for r in last]):.3f} collision "
             f"{np.nanmean([r['collision_rate'] for r in last]):.3f} (training episodes, mean of {config.seeds} seeds); "
             f"{config.chunk_steps * config.seeds / seconds:,.0f} steps/s")
         if steps in config.budgets:
-            export(os.path.join(out, f"policy_{steps}"), config, ts, steps, {"wall_seconds": round(wall, 1)})
             log(f"exported {os.path.join(out, f'policy_{steps}')}")
     return ts
+
+
+# What a resumed run must share with the run in its folder; `devices` may differ (the seeds are
+# sharded, not split differently), and a record written before `library` was kept lacks it.
+_SAME_RUN = ("config", "rejax_settings", "changed_from_rejax_defaults", "library")
+
+
+def _check_same_run(stored: dict, record: dict, out: str) -> None:
+    for key in _SAME_RUN:
+        if key in stored and stored[key] != record[key]:
+            raise ValueError(f"{out} holds a run of another {key} ({stored[key]} here, {record[key]} now); "
+                             "use a new folder")
+
+
+def _check_finite(ts, steps: int) -> None:
+    """A diverged run stops before it checkpoints or exports NaN parameters."""
+    params = jax.device_get((ts.actor_ts.params, ts.critic_ts.params))
+    if not all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(params)):
+        raise FloatingPointError(f"non-finite actor or critic parameters after {steps:,} steps per seed; "
+                                 "nothing of this chunk was saved")
 
 
 def _last_wall(path: str) -> float:

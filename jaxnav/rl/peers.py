@@ -21,8 +21,9 @@ clipped to the action box), the squashed Gaussian's tanh of the mean (SAC), the 
   (`jaxnav.rl.networks.Backbone`, feature MLP `hidden` then an LSTM of `lstm_size`) on the window,
   then the Gaussian's mean (`jaxnav.rl.peer_training.TaoGaussianPolicy`).
 
-Hidden layers are Dense then the activation; the input is flattened first, so a network trained
-on `jaxnav.env.wrappers.ObservationWindow` reads its (H, obs_dim) window as one vector.
+Hidden layers are Dense then the activation. An MLP flattens its input first, so one trained on
+`jaxnav.env.wrappers.ObservationWindow` reads its (H, obs_dim) window as one vector; `tao_gaussian`
+reads the window row by row, as TAO-TD3 does (its feature MLP on each row, its LSTM over them).
 """
 from __future__ import annotations
 
@@ -44,6 +45,7 @@ ALGORITHMS = ("ppo", "ppo_window", "ppo_tao", "rejax_sac", "rejax_td3")
 NETWORKS = ("gaussian_mlp", "squashed_gaussian_mlp", "deterministic_mlp", "tao_gaussian")
 ACTIVATIONS = {"swish": jax.nn.swish, "relu": jax.nn.relu, "tanh": jnp.tanh, "gelu": jax.nn.gelu,
                "leaky_relu": jax.nn.leaky_relu}
+TAO_ACTIVATION = "leaky_relu"  # fixed inside `networks.Backbone` (slope 0.01)
 NORM_EPS = 1e-8  # rejax's `normalize_obs`: (x - mean) / sqrt(var + 1e-8)
 
 
@@ -65,15 +67,22 @@ class PeerSpec:
     lstm_size: int = 0  # the LSTM of a `tao_gaussian` network; 0 for the MLPs
 
     def __post_init__(self):
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
         if self.network not in NETWORKS:
             raise ValueError(f"network must be one of {', '.join(NETWORKS)}, got {self.network!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         if not isinstance(self.history, int) or self.history < 1:
             raise ValueError(f"history must be an integer >= 1, got {self.history!r}")
+        if not self.hidden or not all(isinstance(h, int) and h >= 1 for h in self.hidden):
+            raise ValueError(f"hidden must be one or more layer sizes, integers >= 1, got {self.hidden!r}")
         if (self.network == "tao_gaussian") != (self.lstm_size > 0):
             raise ValueError(f"lstm_size must be > 0 exactly for a tao_gaussian network, got {self.lstm_size!r} "
                              f"for {self.network}")
+        if self.network == "tao_gaussian" and self.activation != TAO_ACTIVATION:
+            raise ValueError(f"a tao_gaussian network's activation is TAO-TD3's, {TAO_ACTIVATION} "
+                             f"(`networks.Backbone`), got {self.activation!r}")
 
 
 def _dense(layer: dict, x: jax.Array) -> jax.Array:
@@ -151,4 +160,42 @@ def load_policies(path: str) -> tuple[PeerSpec, dict, dict]:
     seeds = {np.shape(x)[0] for x in jax.tree.leaves(params)}
     if len(seeds) != 1:
         raise ValueError(f"{path}: the parameters disagree on the number of seeds ({sorted(seeds)})")
+    check_params(spec, params, path)
     return spec, jax.tree.map(jnp.asarray, params), meta
+
+
+def _kernel_sizes(layers: dict, count: int) -> list[tuple[int, ...]]:
+    return [tuple(np.shape(layers[f"Dense_{i}"]["kernel"])[1:]) for i in range(count)]
+
+
+def check_params(spec: PeerSpec, stacked: dict, path: str = "params") -> None:
+    """A ValueError unless the stacked (S, ...) params are the network `spec` names: its layers
+    and their widths, an output of 2, normalisation statistics of the window's shape ((H,
+    obs_dim), or (obs_dim,) for H = 1), and a first layer that reads that window (flattened for
+    an MLP, row by row for `tao_gaussian`)."""
+    try:
+        net = stacked["actor"]["params"]
+        obs_dim = np.shape(stacked["obs_mean"])[-1]
+        window = (spec.history, obs_dim) if spec.history > 1 else (obs_dim,)
+        n = len(spec.hidden)
+        if spec.network == "tao_gaussian":
+            layers, head = net["backbone"]["feature_mlp"], net["action_mean"]
+            sizes, width = [obs_dim, *spec.hidden], spec.lstm_size
+            lstm = {"lstm": (tuple(np.shape(net["backbone"]["lstm"]["ii"]["kernel"])[1:]),
+                             tuple(np.shape(net["backbone"]["lstm"]["hi"]["kernel"])[1:]))}
+            want_lstm = {"lstm": ((spec.hidden[-1], width), (width, width))}
+        else:
+            layers = net if spec.network == "deterministic_mlp" else net["features"]
+            head = net[f"Dense_{n}"] if spec.network == "deterministic_mlp" else net["action_mean"]
+            sizes, width, lstm, want_lstm = [spec.history * obs_dim, *spec.hidden], spec.hidden[-1], {}, {}
+        got = {"layers": sum(k.startswith("Dense_") for k in layers), "hidden": _kernel_sizes(layers, n),
+               "output": tuple(np.shape(head["kernel"])[1:]), **lstm,
+               "obs_mean": np.shape(stacked["obs_mean"])[1:], "obs_var": np.shape(stacked["obs_var"])[1:]}
+        want = {"layers": n + (spec.network == "deterministic_mlp"), "hidden": list(zip(sizes, sizes[1:])),
+                "output": (width, 2), **want_lstm, "obs_mean": window, "obs_var": window}
+    except (KeyError, IndexError, TypeError) as err:
+        raise ValueError(f"{path}: the parameters are not a {spec.network} network ({type(err).__name__}: "
+                         f"{err})") from None
+    if got != want:
+        raise ValueError(f"{path}: the parameters do not match the {spec.network} network of policy.json: "
+                         f"{got} against {want}")
