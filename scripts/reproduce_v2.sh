@@ -125,6 +125,13 @@ peer_eval ppo_window-training-v2 v2_ppo_window ppo_window
 peer_eval ppo_tao-training-v2 v2_ppo_tao ppo_tao
 peer_eval rejax_sac-training-v2 v2_rejax_sac rejax_sac
 peer_eval rejax_td3-training-v2 v2_rejax_td3 rejax_td3
+# How the remaining peers end their episodes: seed 0 on the plain PPOs' census episodes (fixed
+# 2026-12-24, before any of them was evaluated)
+for run in ppo_tao-dynamic-v2 ppo_tao-training-v2 rejax_sac-training-v2 rejax_td3-training-v2; do
+  python scripts/census.py --policies "results/policies/v2_peers/$run" --algos "${run%%-*}" \
+    --env static3-v2 training-v2 dynamic-v2 --episodes 1000 --seed 0 --policy-seed 0 \
+    --out "results/eval/census_v2_$run.json" --table "results/tables_v2_census_$run.md"
+done
 for a in sac td3; do  # rejax's against jaxnav's at about equal data, and against PPO
   python scripts/compare_runs.py "results/eval/v2/eval.json:$a" "results/eval/v2_rejax_$a/eval.json:rejax_$a steps=1048576"
   for steps in 5242880 20971520; do
