@@ -183,10 +183,13 @@ class PeerConfig:
     @property
     def update_steps(self) -> int:
         """Environment steps per seed of one rejax training iteration: PPO's rollout (envs x
-        steps), SAC's step of all envs, TD3's `policy_delay` (rejax's default, 2) such steps."""
+        steps), SAC's step of all envs, TD3's `policy_delay` (rejax's default unless set) such steps."""
         settings = self.settings()
         unit = settings.get("num_envs", 1) * settings.get("num_steps", 1)
-        return unit * (settings.get("policy_delay", 2) if AGENTS[self.agent][0] == "TD3" else 1)
+        if AGENTS[self.agent][0] != "TD3":
+            return unit
+        default = {f.name: f.default for f in dataclasses.fields(rejax.TD3)}["policy_delay"]
+        return unit * settings.get("policy_delay", default)
 
     @property
     def chunk_steps(self) -> int:
