@@ -7,7 +7,8 @@ per second for all seeds at once, and the wall-clock that each budget of the age
 
 Each agent's program is `peer_training.Runner`'s chunk, as the runs use it, with `--updates`
 rejax updates (PPO: 256 envs x 128 steps each; SAC and TD3: one step of 16 envs, an even number
-for TD3, whose iteration is two) per seed instead of a run's 80; the first call
+for TD3, whose iteration is two) per seed instead of a run's chunk (`peer_training.RUNS`: 80
+for ppo and ppo_window, 16 for ppo_tao, 8,192 for SAC and TD3); the first call
 (compilation) is not timed, then the median of `--repeats` calls, each from the same initial state
 (for SAC and TD3, the state once their replay is filled, when their updates begin).
 A chunk returns the train state and the episode totals, so XLA keeps all of its work. Needs rejax
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("seeds", "updates", "repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if "rejax_td3" in args.agents and args.updates % 2:  # one TD3 iteration is policy_delay (2) env steps
+        p.error(f"--updates must be even for rejax_td3, whose iteration is two steps of its envs, got {args.updates}")
     print(f"{provenance()}, {os.cpu_count()} cores, {jax.device_count()} host devices, jax {jax.__version__}; "
           f"{args.seeds} seeds on {args.env}, {args.updates} updates a chunk, median of {args.repeats}")
     base = None

@@ -133,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.episodes < 1 or args.batch < 1:
             raise ValueError("--episodes and --batch must be >= 1")
+        census.check_settings(args.history, args.radius, args.gap, args.count, args.loop_rule)  # before any flight
         found = eval_cli.check_request(args.env, args.algos, args.policies)
         if not found and not refs:
             raise FileNotFoundError(f"no policies for {', '.join(args.algos)} in {', '.join(args.policies)}")

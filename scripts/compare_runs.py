@@ -75,9 +75,9 @@ def compare_monte_carlo(spec_a: str, *specs_b: str) -> None:
     ra, algo_a, a = monte_carlo(spec_a)
     others = [monte_carlo(spec) for spec in specs_b]
     for spec, (rb, _, _) in zip(specs_b, others):
-        for key in ("episodes", "seed"):
-            if ra[key] != rb[key]:
-                raise SystemExit(f"the evaluations differ: {key} {ra[key]} against {rb[key]} "
+        for key in ("episodes", "seed", "levels"):  # levels: the level files of `eval.py --levels`, if any
+            if ra.get(key) != rb.get(key):
+                raise SystemExit(f"the evaluations differ: {key} {ra.get(key)} against {rb.get(key)} "
                                  f"({spec}; not the same episodes)")
     scenarios = [env for env in a if all(env in b for _, _, b in others)]
     if not scenarios:
@@ -143,7 +143,10 @@ def main() -> None:
     args.run_b = args.run_b[0]
     if args.upto is None:
         parser.error("--upto is required for run folders")
-    rows_a, rows_b = run_rows(args.run_a)[1], run_rows(args.run_b)[1]
+    try:
+        rows_a, rows_b = run_rows(args.run_a)[1], run_rows(args.run_b)[1]
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
     if args.blocks:
         # Blocks both runs have evaluated: one still training is compared as far as it got.
         evaluated = sorted({int(r["episode"]) for r in rows_a} & {int(r["episode"]) for r in rows_b})

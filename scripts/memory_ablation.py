@@ -82,11 +82,15 @@ def main() -> None:
     bad = [k for k in args.keep if not 1 <= k <= window]
     if bad or args.episodes < 1:
         sys.exit(f"error: --keep must lie in [1, {window}] (got {bad}) and --episodes >= 1")
+    try:  # every scenario named before any is flown: all (-vN) expands, a bare name is the policy's world
+        names = policies.scenarios_for(args.env, meta)
+    except ValueError as err:
+        sys.exit(f"error: --env: {err}")
     keys = rollouts.episode_keys(args.seed, args.episodes)
     out = {"policies": args.policies, "episodes": args.episodes, "seed": args.seed, "results": {}}
     print_header(args.policies, args.episodes, f": {hp.algorithm} trained with H = {window}")
-    for name in args.env:
-        env, env_params = jaxnav.make(policies.scenarios_for([name], meta)[0])  # bare: the policy's world
+    for name in names:
+        env, env_params = jaxnav.make(name)
         goal = {}
         for h in args.keep:
             per_episode = rollouts.evaluate(env, env_params, hp, params, keys, keep=h)

@@ -24,6 +24,8 @@ import csv
 import json
 import os
 import re
+import sys
+import warnings
 from collections import defaultdict
 
 import matplotlib
@@ -32,9 +34,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from jaxnav.env import scenarios
 from jaxnav.env.render import ALGO_COLORS
 from jaxnav.rl import peers
 from jaxnav.rl.policies import policy_name
+from jaxnav.rl.reporting import run_rows
 from jaxnav.rl.statistics import trailing_mean
 
 PEER_COLORS = {"ppo": "black", "ppo_window": "tab:pink", "ppo_tao": "tab:brown",
@@ -76,7 +80,7 @@ def load_ours(run: str) -> dict:
     with open(os.path.join(run, "config.json")) as f:
         config = json.load(f)
     by_ep = defaultdict(dict)
-    for row in _rows(os.path.join(run, "metrics.csv")):
+    for row in run_rows(run)[1]:  # refuses a sweep's folder, whose rows mix its configurations
         by_ep[int(row["episode"])][int(row["seed"])] = float(row["goal_rate"])
     lengths = defaultdict(dict)
     for row in _rows(os.path.join(run, "train_log.csv")):
@@ -104,10 +108,10 @@ def load_peer(run: str) -> dict:
     c_wall = np.array([0.0] + [float(r["wall_seconds"]) for r in chunks]) / 60
     steps = np.array(sorted(by_step), float)
     seeds = sorted(by_step[int(steps[0])])
-    elsewhere = not config["env"].startswith("training")
-    label = config["agent"] + (f" ({config['env']})" if elsewhere else "")
     # its policies' name in eval.json, budget aside: `ppo`, `ppo env=dynamic-v2`
-    name = policy_name({"format": peers.FORMAT, "algorithm": config["agent"], "env": config["env"]})
+    name = policy_name({"format": peers.FORMAT, "algorithm": config["agent"], "env": config["env"],
+                        "history": config.get("history")})
+    label = config["agent"] + (f" ({config['env']})" if name != config["agent"] else "")
     return {"label": label, "name": name, "algorithm": config["agent"], "seeds": len(seeds), "steps": steps,
             # within a chunk, time is spread evenly over its rows (a chunk is one program)
             "minutes": np.where(steps <= c_steps[-1], np.interp(steps, c_steps, c_wall), np.nan),
@@ -115,17 +119,24 @@ def load_peer(run: str) -> dict:
             "env": config["env"]}
 
 
-def monte_carlo(eval_dirs: list[str], scenario: str) -> dict[str, list[tuple[int | None, np.ndarray]]]:
+def monte_carlo(eval_dirs: list[str], scenario: str) -> tuple[dict[str, list[tuple[int | None, np.ndarray]]], set]:
     """{policy name without its budget (a run's label): [(budget in steps, or None for a train.py
-    run's end; per-seed goal rates)]}."""
-    out = defaultdict(list)
+    run's end; per-seed goal rates)]}, and the (episodes, seed) of the evaluations. A policy name
+    met in two folders is a ValueError (its markers would be drawn twice, on one run)."""
+    out, seen, episodes = defaultdict(list), {}, set()
     for d in eval_dirs:
         with open(os.path.join(d, "eval.json")) as f:
             ev = json.load(f)
         for name, r in ev["results"].get(scenario, {}).items():
+            if name in seen:
+                raise ValueError(f"{name!r} is in both {seen[name]} and {d}: give each policy's evaluation once")
+            seen[name] = d
+            episodes.add((ev["episodes"], ev["seed"]))
             m = re.fullmatch(r"(.+?)(?: steps=(\d+))?", name)
             out[m.group(1)].append((int(m.group(2)) if m.group(2) else None, np.asarray(r["per_seed"]["goal_rate"])))
-    return out
+    if eval_dirs and not seen:
+        raise ValueError(f"no evaluation of {scenario} in {' '.join(eval_dirs)}: give --scenario as they name it")
+    return out, episodes
 
 
 def markers(run: dict, mc: dict, scenario: str) -> list[tuple[int | None, np.ndarray]]:
@@ -161,8 +172,16 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--smooth must be >= 1, got {args.smooth}")
     if not args.ours and not args.peers:
         p.error("give at least one run folder (--ours or --peers)")
-    runs = [load_ours(r) for r in args.ours] + [load_peer(r) for r in args.peers]
-    mc = monte_carlo(args.evals, args.scenario)
+    try:
+        args.scenario = scenarios.full_name(args.scenario)
+        runs = [load_ours(r) for r in args.ours] + [load_peer(r) for r in args.peers]
+        mc, evaluated = monte_carlo(args.evals, args.scenario)
+    except ValueError as err:
+        p.error(str(err))
+    if len(evaluated) > 1:
+        p.error(f"the evaluations are of different episodes (episodes, seed): {sorted(evaluated)}")
+    what = (f"{next(iter(evaluated))[0]:,} episodes per seed (evaluation seed {next(iter(evaluated))[1]})"
+            if evaluated else "none given")
     fig, axes = plt.subplots(1, 2, figsize=(14, 5), sharey=True)
     for r in runs:
         color = ALGO_COLORS.get(r["algorithm"]) or PEER_COLORS.get(r["algorithm"])
@@ -170,12 +189,16 @@ def main(argv: list[str] | None = None) -> int:
         # peers dashed, a peer trained on another scenario dash-dotted
         plain = r["label"] == r["algorithm"]
         style = ("--" if plain else "-.") if r["kind"] == "peer" else ("-" if plain else ":")
-        mean = trailing_mean(r["goal"], args.smooth).mean(1)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a row no seed finished an episode in: a gap
+            mean = np.nanmean(trailing_mean(r["goal"], args.smooth), axis=1)
         for ax, x in zip(axes, (r["steps"], r["minutes"])):
             ax.plot(x, mean, style, color=color, label=f"{r['label']} ({r['seeds']} seeds)")
         for budget, goal in markers(r, mc, args.scenario):
             i = len(r["steps"]) - 1 if budget is None else int(np.searchsorted(r["steps"], budget))
             if i >= len(r["steps"]) or np.isnan(r["minutes"][i]):
+                print(f"note: {r['label']}'s marker at {budget} steps is past its curve's logged wall-clock; "
+                      "not drawn (its cost-table cell stays)", file=sys.stderr)
                 continue
             for ax, x in zip(axes, (r["steps"][i], r["minutes"][i])):
                 ax.errorbar(x, goal.mean(), yerr=goal.std(ddof=1), fmt="o", color=color, ms=7, mec="black",
@@ -190,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle(f"Lines: in-training goal rate (ours: greedy, 30 maps per 100 episodes; peers: their sampled "
                  f"training episodes), trailing mean of {args.smooth} rows.\nMarkers: Monte Carlo on "
-                 f"{args.scenario}, 3,000 episodes per seed, deterministic action (mean ± sd across seeds).",
+                 f"{args.scenario}, {what}, deterministic action (mean ± sd across seeds).",
                  fontsize=9)
     fig.tight_layout()
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

@@ -183,7 +183,10 @@ def main() -> None:
         print(f"### End of training (last {args.last} evaluations, 30 maps each)\n")
         print("| algorithm | episodes | goal | collision | timeout | paper goal / collision |")
         print("|---|---|---|---|---|---|")
-        runs = {run: run_rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
+        try:
+            runs = {run: run_rows(run) for run in args.runs}  # (algorithm, metrics rows), read once
+        except ValueError as err:
+            raise SystemExit(f"error: {err}") from None
         names = run_labels(runs)
         for name, (run, (algo, rows)) in zip(names, runs.items()):
             r = end_of_training(rows, args.last)

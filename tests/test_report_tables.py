@@ -408,6 +408,27 @@ def test_convergence_figure_and_cost_table_from_the_committed_runs(tmp_path, mon
     rows = {line.split(" | ")[0][2:]: line for line in table.read_text().splitlines() if line.startswith("| ")}
     assert "0.542 ± " in rows["ppo (dynamic-v2)"] and "0.590 ± " in rows["ppo (dynamic-v2)"]
     assert "0.543 ± " in rows["ppo"] and "0.557 ± " in rows["ppo"]
+    for bad, why in [(["--evals", "results/eval/v2_ppo", "results/eval/v2_ppo"], "is in both"),  # markers twice
+                     (["--evals", "results/eval/v2_ppo", "--scenario", "dynamic-v1"], "no evaluation of dynamic-v1"),
+                     (["--evals", "results/eval/v2_ppo", "--scenario", "windy"], "unknown scenario"),
+                     (["--ours", "results/runs/sweep_td3_lr"], "is a sweep of 2 settings")]:
+        out = in_process.run("scripts/plot_convergence.py", "--peers", "results/runs/v2_peers/ppo-training-v2", *bad,
+                             "--out", tmp_path / "e.png", check=False)
+        assert out.returncode == 2 and why in out.stderr, (bad, out.stderr[-500:])
+
+
+def test_compare_runs_refuses_evaluations_of_other_level_files_and_a_sweep_folder(tmp_path):
+    report = {"episodes": 10, "seed": 0, "results": {"training-v2": {"td3": {"per_seed": {
+        m: [0.5, 0.6] for m in ("goal_rate", "collision_rate", "timeout_rate")}}}}}
+    (tmp_path / "a.json").write_text(json.dumps({**report, "levels": {"training-v2": "one.npz"}}))
+    (tmp_path / "b.json").write_text(json.dumps({**report, "levels": {"training-v2": "other.npz"}}))
+    out = _compare(str(tmp_path / "a.json"), str(tmp_path / "b.json"), check=False)
+    assert out.returncode != 0 and "differ: levels" in out.stderr
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sweep = os.path.join(root, "results", "runs", "sweep_td3_lr")
+    if os.path.isdir(sweep):
+        out = _compare(sweep, sweep, "--upto", "100", check=False)
+        assert out.returncode != 0 and "is a sweep of 2 settings" in out.stderr
 
 
 def window_peer(path, history=3):
@@ -435,6 +456,31 @@ def test_memory_ablation_takes_a_peer_window_policy_and_bounds_keep_by_its_windo
     out = in_process.run("scripts/memory_ablation.py", "--policies", window_peer(tmp_path / "p"), "--keep", "4", "1",
                          check=False)
     assert out.returncode == 1 and "--keep must lie in [1, 3] (got [4])" in out.stderr
+    # every scenario is named before any is flown (a typo after the first used to lose its results)
+    out = in_process.run("scripts/memory_ablation.py", "--policies", tmp_path / "p", "--keep", "3", "1", "--env",
+                         "training", "windy", check=False)
+    assert out.returncode == 1 and "--env: unknown scenario 'windy'" in out.stderr
+
+
+def test_census_checks_its_settings_before_flying_and_peer_budget_folders_name_their_steps(tmp_path):
+    import shutil
+
+    from jaxnav.rl import policies
+    for flag, value, why in [("--history", "0", "history must be an integer >= 1"),
+                             ("--radius", "-1", "radius must be >= 0")]:
+        out = in_process.run("scripts/census.py", "--policies", window_peer(tmp_path / "p"), "--algos", "ppo_window",
+                             "--env", "training-v2", "--episodes", "2", flag, value, "--out", tmp_path / "c.json",
+                             check=False)
+        assert out.returncode == 2 and why in out.stderr and not (tmp_path / "c.json").exists()
+    meta = json.loads((tmp_path / "p" / "policy.json").read_text())
+    assert policies.policy_name(meta) == "ppo_window history=3"  # a window other than the default H = 20
+    run = tmp_path / "run"
+    shutil.copytree(tmp_path / "p", run / "policy_64")
+    (run / "policy_64" / "policy.json").write_text(json.dumps({**meta, "env_steps": 64}))
+    shutil.copytree(run / "policy_64", run / "policy_old")  # renamed: no longer says its budget
+    out = in_process.run("eval.py", "--policies", run, "--algos", "ppo_window", "--episodes", "2", "--no-reference",
+                         "--out", tmp_path / "e", check=False)
+    assert out.returncode != 0 and "policy_old holds the policy at 64 steps" in out.stderr
 
 
 @pytest.mark.slow

@@ -141,3 +141,8 @@ def test_trailing_mean_equals_a_plain_loop():
     for k in (1, 2, 4, 20):
         want = np.stack([v[max(0, i + 1 - k):i + 1].mean(0) for i in range(len(v))])
         np.testing.assert_allclose(trailing_mean(v, k), want, rtol=1e-12)
+    # a row in which no episode ended (NaN) leaves a gap, not the rest of the curve
+    v[3, 0] = np.nan
+    got = trailing_mean(v, 2)
+    assert got[3, 0] == pytest.approx(v[2, 0]) and got[4, 0] == pytest.approx(v[4, 0])
+    assert np.isfinite(got[5:, 0]).all() and np.isnan(trailing_mean(v[3:4], 1)[0, 0])

@@ -89,13 +89,17 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
                 with open(os.path.join(cand, "sweep.json")) as f:
                     sweep = json.load(f)
                 return {f"{sweep['algorithm']} {c['label']}": os.path.join(cand, c["label"]) for c in sweep["configs"]}
-        budgets = sorted((d for d in os.listdir(path) if d.startswith("policy_") and peers.is_peer_folder(
-            os.path.join(path, d))), key=lambda d: int(d.split("_", 1)[1])) if os.path.isdir(path) else []
+        budgets = sorted(d for d in os.listdir(path) if d.startswith("policy_") and peers.is_peer_folder(
+            os.path.join(path, d))) if os.path.isdir(path) else []
         out = {}
         for d in budgets:
             with open(os.path.join(path, d, "policy.json")) as f:
-                out[policies.policy_name(json.load(f))] = os.path.join(path, d)
-        return out
+                meta = json.load(f)
+            if d != f"policy_{meta.get('env_steps')}":  # the name says the budget; a copy or a rename would not
+                raise ValueError(f"{os.path.join(path, d)} holds the policy at {meta.get('env_steps')} steps: a peer "
+                                 "run's policy folder is named policy_<its env_steps>")
+            out[policies.policy_name(meta)] = os.path.join(path, d)
+        return dict(sorted(out.items(), key=lambda item: int(item[1].rsplit("_", 1)[1])))
 
     single = policies_in(root)
     if single:
@@ -104,6 +108,24 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
     for algo in algos:
         found.update(policies_in(os.path.join(root, algo)))
     return found
+
+
+def other_policies(roots: list[str], algos: list[str]) -> str:
+    """", which holds policies of ALGO, ...: pass --algos ..." when `roots` hold policies of other
+    algorithms than `algos` (eval.py's default --algos leaves the peers out), else ""."""
+    allowed = list(agents.ALGORITHMS + peers.ALGORITHMS)
+    try:
+        others = sorted({policies.algorithm_of(n) for n in check_request([], allowed, roots)} - set(algos))
+    except (ValueError, FileNotFoundError):
+        return ""
+    return f", which holds policies of {', '.join(others)}: pass --algos {' '.join(others)}" if others else ""
+
+
+def how_to_train(algo: str) -> str:
+    """The command that trains policies of `algo`, for an error or a note."""
+    if algo in peers.ALGORITHMS:
+        return f"`python scripts/peer_agents.py --agent {algo} --out RUNS/{algo}`"
+    return f"`python train.py --algo {algo} --seeds 10` (then --policies results/runs/<run>)"
 
 
 def check_request(env_names: list[str], algos: list[str], roots: str | list[str]) -> dict[str, str]:
@@ -205,13 +227,13 @@ def load_request(args: argparse.Namespace) -> Request:
     found = check_request(env_names, args.algos, args.policies)
     if not found:
         raise FileNotFoundError(
-            f"no trained policies for {', '.join(args.algos)} in {' '.join(args.policies)!r}. Train them with "
-            "`python train.py --algo all --seeds 10` and pass --policies results/runs/<run>, "
-            "or copy each run's policy/ folder to results/policies/<world>/<algo>/")
+            f"no trained policies for {', '.join(args.algos)} in {' '.join(args.policies)!r}"
+            f"{other_policies(args.policies, args.algos)}. Train them with "
+            f"{how_to_train(args.algos[0]) if args.algos else 'train.py'}, or pass --policies a folder that holds them")
     missing = [a for a in args.algos if a not in {policies.algorithm_of(n) for n in found}]
     if missing:
-        print(f"note: no policies for {', '.join(missing)} in {' '.join(args.policies)!r} (train them with "
-              f"`python train.py --algo {missing[0]} --seeds 10`); evaluating {', '.join(found)}", file=sys.stderr)
+        print(f"note: no policies for {', '.join(missing)} in {' '.join(args.policies)!r} "
+              f"(train them with {how_to_train(missing[0])}); evaluating {', '.join(found)}", file=sys.stderr)
     loaded = {a: policies.load_policies(d) for a, d in found.items()}
     targets = {a: policies.scenarios_for(env_names, meta) for a, (_, _, meta) in loaded.items()}
     return Request(policies=found, loaded=loaded, targets=targets, episodes=episodes, seed=args.seed,
@@ -326,7 +348,8 @@ def print_notes(request: Request) -> None:
 
 
 def csv_rows(report: dict) -> list[dict]:
-    """eval.csv's rows: one per scenario, policy and seed (a sweep's configuration in `config`),
+    """eval.csv's rows: one per scenario, policy and seed (`config`: the rest of the policy's name
+    after its algorithm, e.g. a sweep's configuration, `history=1` or a peer's `steps=N`),
     and one per scenario for the reference, and with --clairvoyant the clairvoyant and holding
     still (no seed)."""
     metrics = statistics.METRICS + statistics.PLANNING_METRICS

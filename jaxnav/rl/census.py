@@ -345,6 +345,18 @@ def loop_stats(pos, radius: float = 0.5, gap: int = 20) -> dict:
             "revisits": int(revisit.sum())}
 
 
+def check_settings(history: int = 20, radius: float = 0.5, gap: int = 20, count: int = 3,
+                   loop_rule: str = "anchor") -> None:
+    """A ValueError, naming the setting and its range, unless `classify` can take these."""
+    if loop_rule not in ("anchor", "union"):
+        raise ValueError(f"loop_rule must be 'anchor' or 'union', got {loop_rule!r}")
+    for name, value in (("history", history), ("gap", gap), ("count", count)):
+        if not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if not radius >= 0:  # NaN too
+        raise ValueError(f"radius must be >= 0 (metres), got {radius!r}")
+
+
 def classify(record: Record, history: int = 20, radius: float = 0.5, gap: int = 20, count: int = 3,
              loop_rule: str = "anchor") -> dict:
     """Name the end of every recorded episode (NumPy; `record` with a leading (E,) axis).
@@ -389,10 +401,7 @@ def classify(record: Record, history: int = 20, radius: float = 0.5, gap: int = 
         "closed_uav", "closed_obstacle", "clear_before": (E,) float (m; nan unless an obstacle
         collision), "split": {class: int for every class in SPLIT_CLASSES}, "episodes": E}
     """
-    if loop_rule not in ("anchor", "union"):
-        raise ValueError(f"loop_rule must be 'anchor' or 'union', got {loop_rule!r}")
-    if history < 1 or gap < 1 or count < 1 or radius < 0:
-        raise ValueError("need history, gap, count >= 1 and radius >= 0")
+    check_settings(history, radius, gap, count, loop_rule)
     r = jax.tree.map(np.asarray, record)
     E = r.length.shape[0]
     labels = np.empty(E, object)

@@ -136,7 +136,7 @@ class TaoValue(nn.Module):
         return nn.Dense(1)(h).squeeze(-1)
 
 
-HISTORY = 20  # PeerConfig's default window, the paper's H
+HISTORY = peers.HISTORY  # PeerConfig's default window, the paper's H
 MAX_STEPS = 2**31  # rejax's global_step is int32
 
 

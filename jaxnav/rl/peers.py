@@ -45,6 +45,7 @@ ALGORITHMS = ("ppo", "ppo_window", "ppo_tao", "rejax_sac", "rejax_td3")
 NETWORKS = ("gaussian_mlp", "squashed_gaussian_mlp", "deterministic_mlp", "tao_gaussian")
 ACTIVATIONS = {"swish": jax.nn.swish, "relu": jax.nn.relu, "tanh": jnp.tanh, "gelu": jax.nn.gelu,
                "leaky_relu": jax.nn.leaky_relu}
+HISTORY = 20  # the window of the peers that read one (`ppo_window`, `ppo_tao`) unless set: the paper's H
 TAO_ACTIVATION = "leaky_relu"  # fixed inside `networks.Backbone` (slope 0.01)
 NORM_EPS = 1e-8  # rejax's `normalize_obs`: (x - mean) / sqrt(var + 1e-8)
 

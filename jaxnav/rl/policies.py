@@ -85,12 +85,16 @@ def policy_name(meta: dict) -> str:
     `hparams`, where the file has them) where they differ from today's defaults,
     e.g. `tao_td3 history=1` or `td3 backbone=separate` (tuples joined by `-`:
     `feature_sizes=16-16`). Its first word is always the algorithm (`algorithm_of`). A peer policy
-    is named by its algorithm, its training scenario where that is not `training`, and its
-    environment steps per seed: `ppo steps=5242880`, `ppo env=dynamic-v2 steps=20971520`."""
+    is named by its algorithm, its training scenario where that is not `training`, its window
+    where it reads one other than `peers.HISTORY` observations, and its environment steps per
+    seed: `ppo steps=5242880`, `ppo env=dynamic-v2 steps=20971520`, `ppo_window history=8`."""
     if meta.get("format") == peers.FORMAT:
         env = meta.get("env", "training")
         where = [] if scenarios.split_name(env)[0] == "training" else [f"env={env}"]
-        return " ".join([meta["algorithm"], *where, *([f"steps={meta['env_steps']}"] if "env_steps" in meta else [])])
+        history = meta.get("history") or 1
+        window = [f"history={history}"] if history not in (1, peers.HISTORY) else []
+        return " ".join([meta["algorithm"], *where, *window,
+                         *([f"steps={meta['env_steps']}"] if "env_steps" in meta else [])])
     default = agents.HParams()
     as_set = lambda v: tuple(v) if isinstance(v, list) else v
     changed = {k: v for k, v in _recorded_settings(meta).items() if as_set(v) != getattr(default, k, object())}

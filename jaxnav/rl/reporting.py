@@ -22,7 +22,12 @@ def last_evaluations(rows: list[dict], last: int) -> tuple[list[int], dict]:
 
 
 def run_rows(run: str) -> tuple[str, list[dict]]:
+    """A train.py run folder -> its algorithm and its metrics.csv rows. A sweep's folder is a
+    ValueError: its rows hold several configurations, which a per-seed mean would mix."""
     with open(os.path.join(run, "config.json")) as f:
-        algo = json.load(f)["algorithm"]
+        config = json.load(f)
+    if config.get("sweep"):
+        raise ValueError(f"{run} is a sweep of {len(config['sweep'])} settings ({', '.join(config['sweep'])}), "
+                         "whose rows mix its configurations: give one run folder of one configuration")
     with open(os.path.join(run, "metrics.csv"), newline="") as f:
-        return algo, list(csv.DictReader(f))
+        return config["algorithm"], list(csv.DictReader(f))

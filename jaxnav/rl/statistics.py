@@ -78,12 +78,18 @@ def across_seeds(values: np.ndarray) -> dict:
 
 
 def trailing_mean(values: np.ndarray, k: int) -> np.ndarray:
-    """(K, seeds) -> each row the mean of the last `k` rows up to it (fewer at the start): the
-    learning curves' smoothing."""
-    c = np.cumsum(np.vstack([np.zeros((1, values.shape[1])), values]), axis=0)
+    """(K, seeds) -> each row the mean of the finite values among the last `k` rows up to it
+    (fewer at the start; NaN where none is finite, e.g. a curve row in which no episode ended):
+    the learning curves' smoothing."""
+    values = np.asarray(values, np.float64)
+    finite = np.isfinite(values)
+    zero = np.zeros((1, values.shape[1]))
+    c = np.cumsum(np.vstack([zero, np.where(finite, values, 0.0)]), axis=0)
+    n = np.cumsum(np.vstack([zero, finite]), axis=0)
     idx = np.arange(1, len(values) + 1)
     lo = np.maximum(idx - k, 0)
-    return (c[idx] - c[lo]) / (idx - lo)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (c[idx] - c[lo]) / (n[idx] - n[lo])
 
 
 def wilson(k: int, n: int) -> tuple[float, float]:
