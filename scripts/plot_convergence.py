@@ -38,7 +38,7 @@ from jaxnav.env import scenarios
 from jaxnav.env.render import ALGO_COLORS
 from jaxnav.rl import peers
 from jaxnav.rl.policies import policy_name
-from jaxnav.rl.reporting import run_rows
+from jaxnav.rl.reporting import by_episode, run_rows
 from jaxnav.rl.statistics import trailing_mean
 
 PEER_COLORS = {"ppo": "black", "ppo_window": "tab:pink", "ppo_tao": "tab:brown",
@@ -79,21 +79,17 @@ def load_ours(run: str) -> dict:
     """A train.py run -> label, steps (K,), minutes (K,), goal (K, seeds)."""
     with open(os.path.join(run, "config.json")) as f:
         config = json.load(f)
-    by_ep = defaultdict(dict)
-    for row in run_rows(run)[1]:  # refuses a sweep's folder, whose rows mix its configurations
-        by_ep[int(row["episode"])][int(row["seed"])] = float(row["goal_rate"])
-    lengths = defaultdict(dict)
-    for row in _rows(os.path.join(run, "train_log.csv")):
-        lengths[int(row["episode"])][int(row["seed"])] = float(row["length"])
-    episodes = np.array(sorted(by_ep))
-    seeds = sorted(by_ep[episodes[0]])
+    episodes, goal = by_episode(run_rows(run)[1], ["goal_rate"])  # run_rows refuses a sweep's mixed rows
+    logged, length = by_episode(_rows(os.path.join(run, "train_log.csv")), ["length"])
+    if not np.array_equal(logged, episodes):
+        raise ValueError(f"{run}: metrics.csv and train_log.csv log different episodes")
     block = np.diff(np.concatenate([[0], episodes]))
     # train_log's length is the mean over the block's episodes, so steps = length x episodes in the block
-    steps = np.cumsum(np.array([[lengths[e][s] for s in seeds] for e in episodes]) * block[:, None], axis=0).mean(1)
+    steps = np.cumsum(length["length"] * block[:, None], axis=0).mean(1)
     wall = wall_minutes(os.path.join(run, "stdout.log"))
-    return {"label": policy_name(config), "algorithm": config["algorithm"], "seeds": len(seeds),
+    return {"label": policy_name(config), "algorithm": config["algorithm"], "seeds": goal["goal_rate"].shape[1],
             "steps": steps, "minutes": np.array([wall.get(int(e), np.nan) for e in episodes]),
-            "goal": np.array([[by_ep[e][s] for s in seeds] for e in episodes]), "kind": "ours"}
+            "goal": goal["goal_rate"], "kind": "ours"}
 
 
 def load_peer(run: str) -> dict:

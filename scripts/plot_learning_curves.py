@@ -7,10 +7,8 @@ rate moves in steps of 1/30).
         --out results/figures/learning_curves.png
 """
 import argparse
-import csv
 import json
 import os
-from collections import defaultdict
 
 import matplotlib
 
@@ -20,6 +18,7 @@ import numpy as np
 
 from jaxnav.env.render import ALGO_COLORS as COLORS
 from jaxnav.rl.policies import algorithm_of, policy_name
+from jaxnav.rl.reporting import by_episode, run_rows
 from jaxnav.rl.statistics import trailing_mean
 
 PANELS = [("goal_rate", "goal rate"), ("collision_rate", "collision rate"), ("return", "episodic return")]
@@ -30,13 +29,7 @@ def load(run_dir: str):
     defaults), episodes (K,), {metric: (K, seeds)}."""
     with open(os.path.join(run_dir, "config.json")) as f:
         label = policy_name(json.load(f))
-    by_ep = defaultdict(dict)
-    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
-        for row in csv.DictReader(f):
-            by_ep[int(row["episode"])][int(row["seed"])] = row
-    episodes = np.array(sorted(by_ep))
-    seeds = sorted(by_ep[episodes[0]])
-    data = {m: np.array([[float(by_ep[e][s][m]) for s in seeds] for e in episodes]) for m, _ in PANELS}
+    episodes, data = by_episode(run_rows(run_dir)[1], [m for m, _ in PANELS])
     return label, episodes, data
 
 

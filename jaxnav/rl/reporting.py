@@ -21,6 +21,17 @@ def last_evaluations(rows: list[dict], last: int) -> tuple[list[int], dict]:
                                         for s in seeds]) for metric in END_METRICS}
 
 
+def by_episode(rows: list[dict], metrics) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A run's CSV rows (`episode`, `seed` and the metrics) -> the episodes (K,) and per metric
+    (K, seeds), the seeds in order."""
+    table = {}
+    for row in rows:
+        table.setdefault(int(row["episode"]), {})[int(row["seed"])] = row
+    episodes = np.array(sorted(table))
+    seeds = sorted(table[episodes[0]])
+    return episodes, {m: np.array([[float(table[e][s][m]) for s in seeds] for e in episodes]) for m in metrics}
+
+
 def run_rows(run: str) -> tuple[str, list[dict]]:
     """A train.py run folder -> its algorithm and its metrics.csv rows. A sweep's folder is a
     ValueError: its rows hold several configurations, which a per-seed mean would mix."""
