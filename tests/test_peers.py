@@ -113,9 +113,11 @@ def test_every_agent_has_a_committed_run_that_chunks(agent):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("agent", pt.OFF_POLICY)
-def test_an_exported_sac_or_td3_policy_acts_as_rejaxs_actor(agent, tmp_path):
-    # Past rejax's 10,000-step replay fill, so the actor and the normalisation have moved from init.
-    steps = 768 * 16
+def test_an_exported_sac_or_td3_policy_acts_as_rejaxs_actor(agent, tmp_path, monkeypatch):
+    # Past the replay fill, so that the actor and the normalisation have moved from init; the fill
+    # is cut from the runs' 10,000 steps to 1,024 (each env step of v2 costs a planned reset).
+    monkeypatch.setitem(pt.SETTINGS[agent], "fill_buffer", 1024)
+    steps = 96 * 16
     config = pt.PeerConfig.for_agent(agent, seeds=2, total_steps=steps, log_every=steps, chunk_logs=1, budgets=(steps,))
     runner = pt.Runner(config)
     ts = pt.train(config, str(tmp_path), log=lambda *_: None, runner=runner)
