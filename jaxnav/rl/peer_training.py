@@ -326,8 +326,6 @@ def export(path: str, config: PeerConfig, ts, steps: int, meta: dict | None = No
                                               **(meta or {})})
 
 
-
-
 def curve_rows(totals: dict, first_row: int, config: PeerConfig, before: dict | None) -> tuple[list[dict], dict]:
     """Learning-curve rows from one chunk's cumulative totals ((S, chunk_logs) each): each row's
     rates over the episodes that ended in its `log_every` steps (NaN where none did). `before`:
