@@ -81,6 +81,10 @@ def test_the_curve_counts_every_ended_episode(uninterrupted):
         assert sum(int(r["episodes"]) for r in mine) == int(np.asarray(totals.episodes)[s].sum())
         goals = sum(float(r["goal_rate"]) * int(r["episodes"]) for r in mine)
         assert goals == pytest.approx(float(np.asarray(totals.goals)[s].sum()))
+        # `return` and `length` are per-episode means over the row's episodes
+        for column, total in (("length", totals.length_sum), ("return", totals.return_sum)):
+            summed = sum(float(r[column]) * int(r["episodes"]) for r in mine if int(r["episodes"]))
+            assert summed == pytest.approx(float(np.asarray(total)[s].sum()), rel=1e-5)
         for r in mine:
             assert float(r["goal_rate"]) + float(r["collision_rate"]) + float(r["timeout_rate"]) == pytest.approx(1.0)
 
