@@ -7,7 +7,7 @@ import tomllib
 
 import pytest
 
-from jaxnav.cli import evaluate, train
+from jaxnav.cli import evaluate, peer_agents, train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -15,11 +15,21 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def test_the_console_scripts_run_the_cli_mains():
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
         scripts = tomllib.load(f)["project"]["scripts"]
-    assert scripts == {"jaxnav-train": "jaxnav.cli.train:main", "jaxnav-eval": "jaxnav.cli.evaluate:main"}
+    assert scripts == {"jaxnav-train": "jaxnav.cli.train:main", "jaxnav-eval": "jaxnav.cli.evaluate:main",
+                       "jaxnav-peers": "jaxnav.cli.peer_agents:main"}
     assert evaluate.main.__module__ == "jaxnav.cli.evaluate" and train.main.__module__ == "jaxnav.cli.train"
+    assert peer_agents.main.__module__ == "jaxnav.cli.peer_agents"
 
 
-@pytest.mark.parametrize("script,module", [("eval.py", evaluate), ("train.py", train)])
+def test_the_peer_command_refuses_a_bad_run_before_training(tmp_path, capsys):
+    pytest.importorskip("rejax")
+    assert peer_agents.main(["--agent", "ppo", "--steps", "1000", "--out", str(tmp_path / "run")]) == 2
+    assert "total_steps (1000) must be a multiple of" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("script,module", [("eval.py", evaluate), ("train.py", train),
+                                           ("scripts/peer_agents.py", peer_agents)])
 def test_the_top_level_commands_are_thin_wrappers_with_the_help_text(script, module):
     tree = ast.parse(open(os.path.join(ROOT, script)).read())
     doc = ast.get_docstring(tree, clean=False)

@@ -12,7 +12,7 @@ and timeout rates of the training episodes (sampled actions) that ended in each 
 environment steps. At each step count of `budgets` the policy is exported as a peer policy
 folder (`jaxnav.rl.peers`), which jaxnav flies without rejax.
 
-Needs rejax (`pip install -e '.[peers]'`); nothing else in jaxnav imports this module.
+Needs rejax (`pip install -e '.[peers]'`); in jaxnav only the command `jaxnav.cli.peer_agents` imports it.
 """
 from __future__ import annotations
 
