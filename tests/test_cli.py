@@ -28,6 +28,17 @@ def test_the_peer_command_refuses_a_bad_run_before_training(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+def test_the_peer_command_names_the_extra_when_rejax_is_missing():
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['rejax'] = None\n"  # `import rejax` now raises ImportError
+            "from jaxnav.cli import peer_agents\n"
+            "sys.exit(peer_agents.main(['--out', 'nowhere']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "pip install 'jaxnav[peers]'" in out.stderr, out.stderr[-2000:]
+
+
 @pytest.mark.parametrize("script,module", [("eval.py", evaluate), ("train.py", train),
                                            ("scripts/peer_agents.py", peer_agents)])
 def test_the_top_level_commands_are_thin_wrappers_with_the_help_text(script, module):
