@@ -242,12 +242,12 @@ def test_a_folder_of_another_run_or_another_runner_is_refused(runner, tmp_path):
     assert os.listdir(tmp_path) == ["config.json"]
 
 
-def test_a_diverged_run_is_stopped_before_it_saves():
+def test_non_finite_parameters_are_refused_naming_the_steps_and_the_seed():
     from types import SimpleNamespace
-    fine = SimpleNamespace(params={"w": np.ones(3)})
+    fine = SimpleNamespace(params={"w": np.ones((2, 3))})  # (seeds, ...)
     pt._check_finite(SimpleNamespace(actor_ts=fine, critic_ts=fine), 7)
-    nan = SimpleNamespace(params={"w": np.array([1.0, np.nan])})
-    with pytest.raises(FloatingPointError, match="after 7 steps per seed"):
+    nan = SimpleNamespace(params={"w": np.array([[1.0, 2.0], [1.0, np.nan]])})
+    with pytest.raises(FloatingPointError, match=r"after 7 steps per seed, seed\(s\) 1;"):
         pt._check_finite(SimpleNamespace(actor_ts=fine, critic_ts=nan), 7)
 
 

@@ -89,8 +89,8 @@ def find_policies(root: str, algos: list[str]) -> dict[str, str]:
                 with open(os.path.join(cand, "sweep.json")) as f:
                     sweep = json.load(f)
                 return {f"{sweep['algorithm']} {c['label']}": os.path.join(cand, c["label"]) for c in sweep["configs"]}
-        budgets = sorted(d for d in os.listdir(path) if d.startswith("policy_") and peers.is_peer_folder(
-            os.path.join(path, d))) if os.path.isdir(path) else []
+        budgets = [d for d in os.listdir(path) if d.startswith("policy_") and peers.is_peer_folder(
+            os.path.join(path, d))] if os.path.isdir(path) else []
         out = {}
         for d in budgets:
             with open(os.path.join(path, d, "policy.json")) as f:

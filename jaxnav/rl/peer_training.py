@@ -433,9 +433,11 @@ def _check_same_run(stored: dict, record: dict, out: str) -> None:
 def _check_finite(ts, steps: int) -> None:
     """A diverged run stops before it checkpoints or exports NaN parameters."""
     params = jax.device_get((ts.actor_ts.params, ts.critic_ts.params))
-    if not all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(params)):
-        raise FloatingPointError(f"non-finite actor or critic parameters after {steps:,} steps per seed; "
-                                 "nothing of this chunk was saved")
+    finite = [np.isfinite(np.asarray(x)).reshape(len(x), -1).all(1) for x in jax.tree.leaves(params)]  # (S,) each
+    bad = np.flatnonzero(~np.logical_and.reduce(finite))
+    if bad.size:
+        raise FloatingPointError(f"non-finite actor or critic parameters after {steps:,} steps per seed, seed(s) "
+                                 f"{', '.join(map(str, bad))}; nothing of this chunk was saved")
 
 
 def _last_wall(path: str) -> float:
